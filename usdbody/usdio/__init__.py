@@ -1,0 +1,1 @@
+"""USD input and output: the only package in usdbody that imports pxr."""
