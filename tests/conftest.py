@@ -1,0 +1,80 @@
+"""Shared fixtures: a small synthetic skinned template, and paths to sample data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usdbody.skinning import local_from_world
+from usdbody.types import Rig, Template
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLE = REPO / "sample_assets"
+SHARED_MAKEHUMAN = REPO.parent / "shared" / "makehuman"
+
+
+def rot(axis: str, angle: float) -> np.ndarray:
+    """4x4 row-vector rotation about a principal axis."""
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
+    m[i, i], m[i, j], m[j, i], m[j, j] = c, s, -s, c
+    return m
+
+
+def translate(t) -> np.ndarray:
+    m = np.eye(4)
+    m[3, :3] = t
+    return m
+
+
+def make_tiny_template(n_rings: int = 12, n_around: int = 10) -> Template:
+    """A 1.2 m tall tube skinned to a 4-joint chain with a branch, bind axes not world-aligned."""
+    heights = np.linspace(0.0, 1.2, n_rings)
+    ang = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    radius = 0.1 + 0.03 * np.sin(heights * 5)
+    pts = np.stack([np.outer(radius, np.cos(ang)), np.repeat(heights[:, None], n_around, 1),
+                    np.outer(radius, np.sin(ang))], -1).reshape(-1, 3)
+    faces = []
+    for r in range(n_rings - 1):
+        for a in range(n_around):
+            b = (a + 1) % n_around
+            faces.append([r * n_around + a, r * n_around + b, (r + 1) * n_around + b, (r + 1) * n_around + a])
+    faces = np.array(faces)
+    joint_heights = [0.0, 0.4, 0.8, 1.0]
+    paths = ["root", "root/mid", "root/mid/top", "root/mid/side"]
+    parents = [-1, 0, 1, 1]
+    bind = []
+    for j, h in enumerate(joint_heights):
+        m = rot("z", 0.3 * j) @ rot("x", 0.2 * j)
+        m[3, :3] = [0.02 * j, h, 0.0]
+        bind.append(m)
+    bind = np.array(bind)
+    # Two influences per vertex, from the two nearest joints along the tube.
+    jh = np.array(joint_heights[:3])
+    d = np.abs(pts[:, 1:2] - jh[None, :])
+    order = np.argsort(d, axis=1, kind="stable")[:, :2]
+    w = 1.0 / (np.take_along_axis(d, order, 1) + 0.05)
+    w /= w.sum(1, keepdims=True)
+    uvs = np.stack([np.linspace(0, 1, faces.size), np.linspace(1, 0, faces.size)], -1)
+    rig = Rig(paths, parents, bind, local_from_world(bind, np.array(parents)))
+    return Template(points=pts, face_vertex_counts=np.full(len(faces), 4), face_vertex_indices=faces.ravel(),
+                    uvs=uvs, rig=rig, joint_indices=order, joint_weights=w, name="Tiny",
+                    info={"rig": "tiny", "n_vertices": len(pts)})
+
+
+@pytest.fixture(scope="session")
+def tiny_template() -> Template:
+    return make_tiny_template()
+
+
+def random_pose(rig: Rig, rng: np.random.Generator, amount: float = 0.6) -> np.ndarray:
+    """(n_joints, 4, 4) parent-local matrices: rest pose with random rotations and small translations."""
+    local = rig.rest_transforms.copy()
+    for j in range(rig.n_joints):
+        r = rot("x", rng.uniform(-amount, amount)) @ rot("y", rng.uniform(-amount, amount)) @ rot("z", rng.uniform(-amount, amount))
+        r[3, :3] = rng.normal(scale=0.01, size=3)
+        local[j] = r @ local[j]
+    return local

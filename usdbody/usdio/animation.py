@@ -1,0 +1,77 @@
+"""SkelAnimation authoring and binding, and skinned points as UsdSkel itself computes them."""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from ..errors import UsdFormatError
+
+
+def author_animation(stage: Usd.Stage, path: str, joint_paths, local_transforms: np.ndarray,
+                     times=None) -> UsdSkel.Animation:
+    """Author a SkelAnimation from parent-local joint matrices.
+
+    local_transforms : (n_times, n_joints, 4, 4) float64, row-vector, metres
+    times : (n_times,) time codes (default 0, 1, 2, ...)
+    """
+    local_transforms = np.asarray(local_transforms, dtype=np.float64)
+    if local_transforms.ndim == 3:
+        local_transforms = local_transforms[None]
+    times = np.arange(len(local_transforms), dtype=float) if times is None else np.asarray(times, dtype=float)
+    anim = UsdSkel.Animation.Define(stage, path)
+    anim.CreateJointsAttr(Vt.TokenArray(list(joint_paths)))
+    for t, m in zip(times, local_transforms):
+        # SetTransforms decomposes into translations, rotations and scales.
+        if not anim.SetTransforms(Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(m)), Usd.TimeCode(float(t))):
+            raise UsdFormatError(f"{path}: joint transforms at time {t} could not be decomposed")
+    if len(times) > 1:
+        stage.SetStartTimeCode(float(times[0]))
+        stage.SetEndTimeCode(float(times[-1]))
+    return anim
+
+
+def bind_animation(skel_prim: Usd.Prim, anim_path) -> None:
+    """Bind ``anim_path`` as the skeleton's animation source."""
+    binding = UsdSkel.BindingAPI.Apply(skel_prim)
+    binding.CreateAnimationSourceRel().SetTargets([Sdf.Path(str(anim_path))])
+
+
+def usd_skinned_points(stage: Usd.Stage, mesh_path, time=Usd.TimeCode.Default()) -> np.ndarray:
+    """Points of a skinned mesh as UsdSkel computes them, blend shapes applied first.
+
+    Returns (n_vertices, 3) float64 in the stage's units, skeleton space of the SkelRoot.
+    """
+    mesh_prim = stage.GetPrimAtPath(str(mesh_path))
+    root = UsdSkel.Root.Find(mesh_prim)
+    if not root:
+        raise UsdFormatError(f"{mesh_path}: not inside a SkelRoot")
+    cache = UsdSkel.Cache()  # fresh: a cache keeps stale data across variant switches
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    binding = None
+    for b in cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies()):
+        for q in b.GetSkinningTargets():
+            if q.GetPrim().GetPath() == mesh_prim.GetPath():
+                binding = (b, q)
+    if binding is None:
+        raise UsdFormatError(f"{mesh_path}: UsdSkel finds no skinning binding for it")
+    b, q = binding
+    skel_query = cache.GetSkelQuery(b.GetSkeleton())
+    xforms = skel_query.ComputeSkinningTransforms(time)
+    points = UsdGeom.Mesh(mesh_prim).GetPointsAttr().Get(time)
+    points = Vt.Vec3fArray(points)
+    if q.HasBlendShapes():
+        bsq = UsdSkel.BlendShapeQuery(UsdSkel.BindingAPI(mesh_prim))
+        weights = skel_query.GetAnimQuery().ComputeBlendShapeWeights(time) if skel_query.GetAnimQuery() else None
+        if weights is not None and len(weights):
+            mapper = q.GetBlendShapeMapper()
+            sub_weights = Vt.FloatArray(bsq.GetNumBlendShapes())
+            if mapper is not None:
+                mapper.Remap(weights, sub_weights)
+            else:
+                sub_weights = weights
+            sw, si = bsq.ComputeSubShapeWeights(sub_weights)
+            bsq.ComputeDeformedPoints(sw, si, bsq.ComputeBlendShapePointIndices(), bsq.ComputeSubShapePointOffsets(), points)
+    if not q.ComputeSkinnedPoints(xforms, points, time):
+        raise UsdFormatError(f"{mesh_path}: UsdSkel could not skin the mesh at time {time}")
+    return np.array(points, dtype=np.float64)

@@ -1,0 +1,283 @@
+"""Template and rigged-body assets <-> UsdSkel: one SkelRoot, one Skeleton, one skinned Mesh."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from ..errors import TopologyError, UsdFormatError
+from ..types import JointRegressor, Rig, Template
+from . import stage as stage_io
+
+SKELETON_NAME = "Skeleton"
+MESH_NAME = "Body"
+REGRESSOR_INDICES = "usdbody:jointRegressor:indices"
+REGRESSOR_WEIGHTS = "usdbody:jointRegressor:weights"
+
+
+def _matrix_array(m: np.ndarray) -> Vt.Matrix4dArray:
+    return Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(m, dtype=np.float64))
+
+
+def _extent(points: np.ndarray) -> Vt.Vec3fArray:
+    p = np.asarray(points, dtype=np.float32)
+    return Vt.Vec3fArray.FromNumpy(np.stack([p.min(axis=0), p.max(axis=0)]))
+
+
+def _plain(value):
+    """customData-safe copy of a mapping (nested dicts, str, numbers, lists)."""
+    if isinstance(value, dict) or hasattr(value, "items"):
+        return {str(k): _plain(v) for k, v in sorted(value.items())}
+    if isinstance(value, (list, tuple)):
+        return json.dumps(list(value))
+    if isinstance(value, (np.floating, float)):
+        return float(value)
+    if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
+        return int(value)
+    return value
+
+
+# --- authoring -----------------------------------------------------------------
+
+
+def author_skeleton_static(skel: UsdSkel.Skeleton, rig: Rig) -> None:
+    """Joint names: the part of a skeleton that never varies between body shapes."""
+    skel.CreateJointsAttr(Vt.TokenArray(list(rig.joint_paths)))
+    skel.CreateJointNamesAttr(Vt.TokenArray(list(rig.joint_names)))
+
+
+def author_skeleton_pose(skel: UsdSkel.Skeleton, rig: Rig) -> None:
+    """Bind and rest transforms: what a body shape changes."""
+    skel.CreateBindTransformsAttr(_matrix_array(rig.bind_transforms))
+    skel.CreateRestTransformsAttr(_matrix_array(rig.rest_transforms))
+
+
+def author_mesh_static(mesh: UsdGeom.Mesh, template: Template) -> None:
+    """Topology and UVs, shared by every shape of the body."""
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    if template.uvs is not None:
+        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+        st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(template.uvs, dtype=np.float32)))
+
+
+def author_mesh_shape(mesh: UsdGeom.Mesh, skel_path: Sdf.Path, points: np.ndarray, joint_indices: np.ndarray,
+                      joint_weights: np.ndarray, geom_bind: np.ndarray) -> None:
+    """Points, extent and joint influences: authored together so a variant owns all of them."""
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(points, dtype=np.float32)))
+    mesh.CreateExtentAttr(_extent(points))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel_path])
+    n_inf = int(joint_indices.shape[1])
+    ji = binding.CreateJointIndicesPrimvar(False, n_inf)
+    ji.Set(Vt.IntArray.FromNumpy(np.ascontiguousarray(joint_indices, dtype=np.int32).ravel()))
+    jw = binding.CreateJointWeightsPrimvar(False, n_inf)
+    jw.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(joint_weights, dtype=np.float32).ravel()))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(*np.asarray(geom_bind, dtype=np.float64).ravel().tolist()))
+
+
+def author_regressor(skel_prim: Usd.Prim, regressor: JointRegressor) -> None:
+    k = int(regressor.indices.shape[1])
+    a = skel_prim.CreateAttribute(REGRESSOR_INDICES, Sdf.ValueTypeNames.IntArray, custom=True)
+    a.Set(Vt.IntArray.FromNumpy(np.ascontiguousarray(regressor.indices, dtype=np.int32).ravel()))
+    a.SetCustomDataByKey("elementSize", k)
+    b = skel_prim.CreateAttribute(REGRESSOR_WEIGHTS, Sdf.ValueTypeNames.DoubleArray, custom=True)
+    b.Set(Vt.DoubleArray.FromNumpy(np.ascontiguousarray(regressor.weights, dtype=np.float64).ravel()))
+    b.SetCustomDataByKey("elementSize", k)
+
+
+def author_template(stage: Usd.Stage, template: Template, root_name: str | None = None) -> Usd.Prim:
+    """Author a template or rigged body as ``/<name>`` (SkelRoot) with Skeleton and Mesh children."""
+    name = root_name or template.name
+    if not stage_io.valid_identifier(name):
+        raise UsdFormatError(f"prim name {name!r} is not a valid USD identifier")
+    root = UsdSkel.Root.Define(stage, f"/{name}")
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+    stage.SetDefaultPrim(root.GetPrim())
+    if template.info:
+        root.GetPrim().SetCustomDataByKey("usdbody", _plain(dict(template.info)))
+        root.GetPrim().SetAssetInfoByKey("name", name)
+    skel = UsdSkel.Skeleton.Define(stage, root.GetPath().AppendChild(SKELETON_NAME))
+    author_skeleton_static(skel, template.rig)
+    author_skeleton_pose(skel, template.rig)
+    if template.joint_regressor is not None:
+        author_regressor(skel.GetPrim(), template.joint_regressor)
+    mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild(MESH_NAME))
+    author_mesh_static(mesh, template)
+    author_mesh_shape(mesh, skel.GetPath(), template.points, template.joint_indices, template.joint_weights,
+                      template.geom_bind_transform)
+    root.CreateExtentAttr(_extent(template.points))
+    return root.GetPrim()
+
+
+def write_template(template: Template, path, root_name: str | None = None) -> Path:
+    """Write a template (or rigged body) asset to ``path`` atomically."""
+    path = stage_io.check_output_path(path)
+    stage = stage_io.new_stage()
+    author_template(stage, template, root_name)
+    return stage_io.save_stage(stage, path)
+
+
+# --- reading -------------------------------------------------------------------
+
+
+def find_skel_root(stage: Usd.Stage, prim_path: str | None = None) -> Usd.Prim:
+    """The SkelRoot at ``prim_path``, else the defaultPrim, else the only SkelRoot."""
+    where = stage.GetRootLayer().identifier
+    if prim_path:
+        prim = stage.GetPrimAtPath(prim_path)
+        if not prim or not prim.IsValid():
+            raise UsdFormatError(f"{where}: no prim at {prim_path}")
+        if prim.IsA(UsdSkel.Root):
+            return prim
+        p = prim
+        while p and not p.IsPseudoRoot():
+            if p.IsA(UsdSkel.Root):
+                return p
+            p = p.GetParent()
+        raise UsdFormatError(f"{where}: {prim_path} is not inside a SkelRoot")
+    prim = stage.GetDefaultPrim()
+    if prim and prim.IsA(UsdSkel.Root):
+        return prim
+    roots = [p for p in stage.Traverse() if p.IsA(UsdSkel.Root)]
+    if len(roots) == 1:
+        return roots[0]
+    if not roots:
+        raise UsdFormatError(f"{where}: no SkelRoot found (expected a UsdSkel asset with a skinned mesh)")
+    raise UsdFormatError(f"{where}: {len(roots)} SkelRoots found; pick one with --prim "
+                         f"({', '.join(str(r.GetPath()) for r in roots[:5])})")
+
+
+def _skinned_mesh(root: Usd.Prim, where: str) -> UsdGeom.Mesh:
+    meshes = [p for p in Usd.PrimRange(root) if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdSkel.BindingAPI)
+              and UsdSkel.BindingAPI(p).GetJointIndicesPrimvar().IsDefined()]
+    if not meshes:
+        raise UsdFormatError(f"{where}: {root.GetPath()} has no skinned Mesh (no primvars:skel:jointIndices); "
+                             f"a template needs skin weights")
+    if len(meshes) > 1:
+        raise UsdFormatError(f"{where}: {root.GetPath()} has {len(meshes)} skinned meshes, expected one")
+    return UsdGeom.Mesh(meshes[0])
+
+
+def _array(attr, where, what, dtype) -> np.ndarray:
+    value = attr.Get() if attr else None
+    if value is None:
+        raise UsdFormatError(f"{where}: {attr.GetPath() if attr else what} has no value (expected {what})")
+    return np.array(value, dtype=dtype)
+
+
+def read_rig(skel: UsdSkel.Skeleton, k: np.ndarray, where: str) -> Rig:
+    joints = skel.GetJointsAttr().Get()
+    if not joints:
+        raise UsdFormatError(f"{where}: {skel.GetPath()} has no joints")
+    joints = [str(j) for j in joints]
+    topo = UsdSkel.Topology(Vt.TokenArray(joints))
+    ok, why = topo.Validate()
+    if not ok:
+        raise UsdFormatError(f"{where}: {skel.GetPath()}.joints is not a valid joint hierarchy ({why})")
+    parents = np.array(topo.GetParentIndices(), dtype=np.int64)
+    bind = _array(skel.GetBindTransformsAttr(), where, "bindTransforms", np.float64)
+    rest_attr = skel.GetRestTransformsAttr()
+    if bind.shape != (len(joints), 4, 4):
+        raise UsdFormatError(f"{where}: {skel.GetPath()}.bindTransforms has {len(bind)} entries, expected {len(joints)}")
+    if rest_attr.HasAuthoredValue():
+        rest = _array(rest_attr, where, "restTransforms", np.float64)
+        if rest.shape != (len(joints), 4, 4):
+            raise UsdFormatError(f"{where}: {skel.GetPath()}.restTransforms has {len(rest)} entries, expected {len(joints)}")
+    else:
+        from ..skinning import local_from_world
+
+        rest = local_from_world(bind, parents)
+    return Rig(joints, parents, stage_io.matrices_to_internal(bind, k), stage_io.matrices_to_internal(rest, k))
+
+
+def _read_regressor(skel_prim: Usd.Prim) -> JointRegressor | None:
+    a, b = skel_prim.GetAttribute(REGRESSOR_INDICES), skel_prim.GetAttribute(REGRESSOR_WEIGHTS)
+    if not (a and b and a.HasAuthoredValue() and b.HasAuthoredValue()):
+        return None
+    k = int(a.GetCustomDataByKey("elementSize") or 1)
+    return JointRegressor(np.array(a.Get(), dtype=np.int32).reshape(-1, k),
+                          np.array(b.Get(), dtype=np.float64).reshape(-1, k))
+
+
+def _unplain(value):
+    if isinstance(value, dict):
+        return {k: _unplain(v) for k, v in value.items()}
+    if isinstance(value, str) and value[:1] == "[":
+        try:
+            return json.loads(value)
+        except ValueError:
+            return value
+    return value
+
+
+def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
+    """Read the skinned body under a SkelRoot into metres, Y-up."""
+    where = stage.GetRootLayer().identifier
+    k = stage_io.stage_to_metres_yup(stage)
+    mesh = _skinned_mesh(root, where)
+    binding = UsdSkel.BindingAPI(mesh.GetPrim())
+    targets = binding.GetSkeletonRel().GetForwardedTargets() if binding.GetSkeletonRel() else []
+    skel_prim = stage.GetPrimAtPath(targets[0]) if targets else None
+    if not skel_prim or not skel_prim.IsA(UsdSkel.Skeleton):
+        skels = [p for p in Usd.PrimRange(root) if p.IsA(UsdSkel.Skeleton)]
+        if len(skels) != 1:
+            raise UsdFormatError(f"{where}: {mesh.GetPath()} is bound to no Skeleton")
+        skel_prim = skels[0]
+    rig = read_rig(UsdSkel.Skeleton(skel_prim), k, where)
+    points = stage_io.points_to_internal(_array(mesh.GetPointsAttr(), where, "points", np.float64), k)
+    counts = _array(mesh.GetFaceVertexCountsAttr(), where, "faceVertexCounts", np.int32)
+    indices = _array(mesh.GetFaceVertexIndicesAttr(), where, "faceVertexIndices", np.int32)
+    ji_pv, jw_pv = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
+    n_inf = ji_pv.GetElementSize()
+    ji = _array(ji_pv.GetAttr(), where, "primvars:skel:jointIndices", np.int32)
+    jw = _array(jw_pv.GetAttr(), where, "primvars:skel:jointWeights", np.float64)
+    if ji_pv.GetInterpolation() == UsdGeom.Tokens.constant:
+        ji, jw = np.tile(ji, len(points)), np.tile(jw, len(points))
+    if ji.size != len(points) * n_inf or jw.size != ji.size:
+        raise UsdFormatError(f"{where}: {mesh.GetPath()} has {ji.size} joint indices and {jw.size} weights, "
+                             f"expected {len(points)} x {n_inf}")
+    # Mesh joint order may be a subset or reordering of the skeleton's (skel:joints).
+    mesh_joints = binding.GetJointsAttr().Get() if binding.GetJointsAttr() else None
+    ji = ji.reshape(len(points), n_inf)
+    if mesh_joints:
+        lookup = {j: i for i, j in enumerate(rig.joint_paths)}
+        try:
+            remap = np.array([lookup[str(j)] for j in mesh_joints], dtype=np.int32)
+        except KeyError as exc:
+            raise UsdFormatError(f"{where}: {mesh.GetPath()} skel:joints names {exc} which the skeleton lacks") from None
+        ji = remap[ji]
+    gb_attr = binding.GetGeomBindTransformAttr()
+    gb = np.array(gb_attr.Get(), dtype=np.float64) if gb_attr and gb_attr.HasAuthoredValue() else np.eye(4)
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    uvs = None
+    if st and st.HasAuthoredValue():
+        uvs = np.array(st.ComputeFlattened(), dtype=np.float32)
+    info = root.GetCustomDataByKey("usdbody") or {}
+    return Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
+                    joint_indices=ji, joint_weights=jw.reshape(len(points), n_inf),
+                    geom_bind_transform=stage_io.matrices_to_internal(gb, k), name=root.GetName(),
+                    info=_unplain(dict(info)), joint_regressor=_read_regressor(skel_prim))
+
+
+def read_template(path, prim_path: str | None = None) -> Template:
+    """Read a template or rigged-body asset (any metersPerUnit / upAxis) into metres, Y-up."""
+    stage = stage_io.open_stage(path)
+    return template_from_prim(stage, find_skel_root(stage, prim_path))
+
+
+def check_topology(template: Template, points: np.ndarray, counts=None, indices=None, what: str = "body") -> None:
+    """TopologyError naming ``what`` when vertex count or faces differ from the template's."""
+    n = np.asarray(points).shape[-2] if np.ndim(points) >= 2 else -1
+    if n != template.n_vertices:
+        raise TopologyError(f"{what}: has {n} vertices, the template has {template.n_vertices}")
+    if counts is not None and (len(counts) != len(template.face_vertex_counts)
+                               or not np.array_equal(counts, template.face_vertex_counts)
+                               or not np.array_equal(indices, template.face_vertex_indices)):
+        raise TopologyError(f"{what}: faces differ from the template's ({len(counts)} faces vs "
+                            f"{len(template.face_vertex_counts)})")

@@ -1,0 +1,128 @@
+"""Stage creation, opening and atomic saving, with units and axes made explicit."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom
+
+from ..errors import OutputError, UsdFormatError
+
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
+TIME_CODES_PER_SECOND = 24.0
+
+
+def check_output_path(path) -> Path:
+    """Check that ``path`` can be written as a USD file before any work is done.
+
+    Raises OutputError naming the path when its suffix is not a USD one, its folder
+    does not exist or is not writable.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in USD_SUFFIXES:
+        raise OutputError(f"{path}: output must end in one of {', '.join(USD_SUFFIXES)}, got {path.suffix or 'no suffix'!r}")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{path}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{path}: output folder {folder} is not writable")
+    if path.exists() and (path.is_dir() or not os.access(path, os.W_OK)):
+        raise OutputError(f"{path}: exists and cannot be overwritten")
+    return path
+
+
+def new_stage(default_prim: str | None = None) -> Usd.Stage:
+    """An in-memory stage with upAxis Y, metersPerUnit 1 and 24 timeCodesPerSecond."""
+    stage = Usd.Stage.CreateInMemory()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetTimeCodesPerSecond(TIME_CODES_PER_SECOND)
+    stage.SetFramesPerSecond(TIME_CODES_PER_SECOND)
+    if default_prim:
+        stage.GetRootLayer().defaultPrim = default_prim
+    return stage
+
+
+def save_stage(stage: Usd.Stage, path) -> Path:
+    """Export the stage's root layer to ``path`` atomically (temp file, then rename).
+
+    Nothing is left at ``path`` (or beside it) when writing fails.
+    """
+    path = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(path.parent or "."))
+    os.close(fd)
+    try:
+        # Export writes a fresh layer with the right file format for the suffix.
+        if not stage.GetRootLayer().Export(tmp):
+            raise OutputError(f"{path}: USD could not write the file")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_layer(layer: Sdf.Layer, path) -> Path:
+    """Like :func:`save_stage` for a bare layer."""
+    path = check_output_path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(path.parent or "."))
+    os.close(fd)
+    try:
+        if not layer.Export(tmp):
+            raise OutputError(f"{path}: USD could not write the file")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def open_stage(path) -> Usd.Stage:
+    """Open a USD file; UsdFormatError naming the file when it is missing or unreadable."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsdFormatError(f"{path}: no such file")
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
+        first = str(exc).strip().splitlines()
+        raise UsdFormatError(f"{path}: not a readable USD file ({first[-1].strip() if first else 'unknown error'})") from None
+    if stage is None:
+        raise UsdFormatError(f"{path}: not a readable USD file")
+    return stage
+
+
+def stage_to_metres_yup(stage: Usd.Stage) -> np.ndarray:
+    """The 4x4 row-vector matrix K taking the stage's coordinates to metres, Y-up.
+
+    Points map as ``p @ K[:3, :3]``; a transform M of the stage maps as ``inv(K) @ M @ K``.
+    """
+    mpu = UsdGeom.GetStageMetersPerUnit(stage)
+    if not np.isfinite(mpu) or mpu <= 0:
+        raise UsdFormatError(f"{stage.GetRootLayer().identifier}: metersPerUnit must be positive, got {mpu}")
+    k = np.eye(4) * mpu
+    k[3, 3] = 1.0
+    if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
+        # Z-up (x, y, z) becomes Y-up (x, z, -y): a rotation of -90 degrees about X.
+        c = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+        k = c @ k
+    return k
+
+
+def points_to_internal(points: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """points : (..., 3) in stage units -> (..., 3) metres Y-up."""
+    return np.asarray(points, dtype=np.float64) @ k[:3, :3]
+
+
+def matrices_to_internal(m: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """m : (..., 4, 4) stage-space row-vector matrices -> metres Y-up."""
+    return np.linalg.inv(k) @ np.asarray(m, dtype=np.float64) @ k
+
+
+def valid_identifier(name: str) -> bool:
+    return bool(name) and Sdf.Path.IsValidIdentifier(name)
