@@ -1,0 +1,89 @@
+"""The ``usdbody`` console command: parse, call the API, map errors to exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import warnings
+
+from .errors import InputError, UsdBodyError
+
+# (module under usdbody.commands, in the order --help lists them)
+COMMANDS = (
+    "import_makehuman",
+    "validate",
+    "population",
+    "import_meshes",
+    "measure",
+    "rig",
+    "fit",
+    "report",
+    "modify",
+    "synthesize",
+    "animate",
+    "export_variant",
+    "preview",
+    "demo",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as argparse does, but without the usage dump
+        self.exit(2, f"usdbody: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="usdbody", description=(
+        "Identity-preserving body-shape modification for UsdSkel assets: make a registered body fatter or "
+        "thinner, change its hip-to-waist ratio or stature, and get back animatable USD variants."))
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"usdbody {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f".commands.{name}", __package__)
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__package__}.commands.{name}":
+                continue  # not built yet in this checkout
+            raise
+        p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"usdbody: warning: {message}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return 2
+    old = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        return int(args._run(args) or 0)
+    except InputError as exc:
+        print(f"usdbody {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except UsdBodyError as exc:
+        print(f"usdbody {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"usdbody {args.command}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = old
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``usdbody`` subcommand: NAME, HELP, add_arguments(parser), run(args) -> int."""

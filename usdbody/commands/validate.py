@@ -1,0 +1,32 @@
+"""``usdbody validate``: USD's validators plus the project's UsdSkel rules."""
+
+from __future__ import annotations
+
+NAME = "validate"
+HELP = "check a USD file with USD's validators and the project's UsdSkel rules"
+DESCRIPTION = """Check a USD file: pxr.UsdValidation's validators, then the project's rules (joint and
+transform counts, influence indices in range, weights finite/non-negative/summing to 1, unique
+joint leaf names, defaultPrim/upAxis/metersPerUnit). Variant sets on the defaultPrim are checked
+variant by variant. Exit 0 when clean, 1 on errors (and on warnings with --strict)."""
+
+
+def add_arguments(p):
+    p.add_argument("file", help="USD file (.usda, .usdc, .usd)")
+    p.add_argument("--strict", action="store_true", help="treat warnings as errors")
+    p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
+
+
+def run(args) -> int:
+    from ..usdio.validate import RULES, validate_file
+
+    if args.rules:
+        for r in RULES:
+            print(f"{r.name}: {r.description}")
+        return 0
+    findings = validate_file(args.file)
+    for f in findings:
+        print(f)
+    errors = [f for f in findings if f.severity == "error" or args.strict]
+    print(f"{args.file}: {len([f for f in findings if f.severity == 'error'])} errors, "
+          f"{len([f for f in findings if f.severity != 'error'])} warnings")
+    return 1 if errors else 0
