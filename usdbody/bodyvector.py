@@ -21,7 +21,9 @@ scales are fitted through the skinning (3m unknowns, T fixed). Without a regress
 ``(T, s)`` are fitted together (6m unknowns); those translations follow the skin each
 joint carries rather than the joint centre (worst joints ~60 mm off on MakeHuman).
 
-All fits carry a small ridge toward ``s = 1, T = 0`` so that they stay determined.
+All fits carry a small ridge toward ``s = 1`` and (full fit) toward ``T = delta``, the
+body's mean vertex offset from the template, so that they stay determined; pulling T
+toward delta rather than 0 keeps the fit exactly translation-equivariant.
 
 Joints that no vertex depends on (zero total skin weight) do not affect the skin, so
 the fit cannot see them. They take their values from a neighbour, the *donor*: the
@@ -55,6 +57,7 @@ __all__ = [
     "decompose",
     "reconstruct",
     "skeleton_points",
+    "fit_scales",
     "joint_positions",
     "rig_body",
     "rebind",
@@ -248,9 +251,16 @@ class _Model:
 _CACHE: "weakref.WeakKeyDictionary[Template, dict]" = weakref.WeakKeyDictionary()
 
 
-def _model(template: Template, ridge: float = DEFAULT_RIDGE) -> _Model:
-    """The cached :class:`_Model` of a template (keyed by the template object and ridge)."""
+def _model(template: Template, ridge: float | None = DEFAULT_RIDGE) -> _Model:
+    """The cached :class:`_Model` of a template (keyed by the template object and ridge).
+
+    ``ridge=None`` accepts any cached model (for skinning only, which ignores the ridge).
+    """
     per = _CACHE.setdefault(template, {})
+    if ridge is None:
+        if per:
+            return next(iter(per.values()))
+        ridge = DEFAULT_RIDGE
     key = float(ridge)
     if key not in per:
         per[key] = _Model(template, key)
@@ -274,7 +284,8 @@ def decompose(template: Template, points, ridge: float = DEFAULT_RIDGE) -> BodyV
 
     With a regressor: ``T = regressor(q) - c`` and ``s`` minimises
     ``|A_s s - (q - b0 - A_T T)|^2 + ridge |s - 1|^2``; without one, ``(T, s)`` minimise
-    ``|A [T; s] - (q - b0)|^2 + ridge (|T|^2 + |s - 1|^2)``. Unweighted joints then take
+    ``|A [T; s] - (q - b0)|^2 + ridge (|T - delta|^2 + |s - 1|^2)`` with
+    ``delta = mean_v(q_v - p_v)``. Unweighted joints then take
     their donor's values (module docstring). Finally ``D = q - skeleton_points(T, s)``.
     """
     model = _model(template, ridge)
@@ -291,14 +302,16 @@ def decompose(template: Template, points, ridge: float = DEFAULT_RIDGE) -> BodyV
                 f" (max vertex {reg.indices.max(initial=0)}) for {m} joints and {model.n} vertices"
             )
         t = reg(qs) - model.centres  # (b, m, 3)
-        r = flat - model.b0 - (model.a_t @ t.reshape(b, -1).T).T  # (b, 3n)
-        rhs = (model.a_s_T @ r.T) + model.ridge  # (3m, b); ridge * 1 pulls toward s = 1
-        s = scipy.linalg.cho_solve(model.chol_s, rhs).T.reshape(b, m, 3)
+        s = _fit_scales(model, qs, t)
     else:
-        rhs = model.a_T @ (flat - model.b0).T  # (6m, b)
+        # Fit relative to the mean offset so that the ridge on T does not break translation
+        # equivariance: with rows of w summing to 1, skin(T + delta, s) = skin(T, s) + delta.
+        delta = (qs - model.rest).mean(axis=1)  # (b, 3)
+        r = (qs - delta[:, None, :]).reshape(b, -1) - model.b0  # (b, 3n)
+        rhs = model.a_T @ r.T  # (6m, b)
         rhs[3 * m :] += model.ridge
         x = scipy.linalg.cho_solve(model.chol_full, rhs).T  # (b, 6m)
-        t = x[:, : 3 * m].reshape(b, m, 3)
+        t = x[:, : 3 * m].reshape(b, m, 3) + delta[:, None, :]
         s = x[:, 3 * m :].reshape(b, m, 3)
     # Unweighted joints: the fit cannot see them; copy the donor's values.
     s = s[:, model.donor]
@@ -310,13 +323,44 @@ def decompose(template: Template, points, ridge: float = DEFAULT_RIDGE) -> BodyV
     return BodyVectors(translations=t, scales=s, displacements=d)
 
 
-def skeleton_points(template: Template, translations, scales, ridge: float = DEFAULT_RIDGE) -> np.ndarray:
+def _fit_scales(model: _Model, qs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Least-squares scales with translations fixed.
+
+    qs : (b, n, 3) skeleton-space bodies ; t : (b, m, 3). Returns s : (b, m, 3).
+    Minimises ``|A_s s - (q - b0 - A_T T)|^2 + ridge |s - 1|^2`` (normal equations, cached
+    Cholesky factor of ``A_s^T A_s + ridge I``).
+    """
+    b, m = qs.shape[0], model.m
+    r = qs.reshape(b, -1) - model.b0 - (model.a_t @ t.reshape(b, -1).T).T  # (b, 3n)
+    rhs = (model.a_s_T @ r.T) + model.ridge  # (3m, b); ridge * 1 pulls toward s = 1
+    return scipy.linalg.cho_solve(model.chol_s, rhs).T.reshape(b, m, 3)
+
+
+def fit_scales(template: Template, points, translations, ridge: float = DEFAULT_RIDGE) -> np.ndarray:
+    """The scale half of the skeleton component for given translations (no donor rule).
+
+    points : (n, 3) or (b, n, 3) float64, mesh space
+    translations : (m, 3) or (b, m, 3) float64, skeleton space
+    Returns scales : (m, 3) or (b, m, 3); unweighted joints get exactly 1 (the ridge).
+    """
+    model = _model(template, ridge)
+    q = _check_points(template, points)
+    single = q.ndim == 2
+    qs = _to_skel(template, q.reshape(-1, model.n, 3))
+    t = np.asarray(translations, dtype=np.float64).reshape(-1, model.m, 3)
+    if t.shape[0] != qs.shape[0]:
+        raise InputError(f"{t.shape[0]} translation sets for {qs.shape[0]} bodies")
+    s = _fit_scales(model, qs, t)
+    return s[0] if single else s
+
+
+def skeleton_points(template: Template, translations, scales) -> np.ndarray:
     """The template skinned with J (no displacement), in mesh space.
 
     translations, scales : (m, 3) or (b, m, 3) float64
     Returns (n, 3) or (b, n, 3) float64.
     """
-    model = _model(template, ridge)
+    model = _model(template, None)
     t = np.asarray(translations, dtype=np.float64)
     s = np.asarray(scales, dtype=np.float64)
     m = model.m
@@ -333,7 +377,7 @@ def reconstruct(template: Template, bv: BodyVectors) -> np.ndarray:
     bv : BodyVectors with translations/scales (..., m, 3), displacements (..., n, 3)
     Returns (n, 3) or (b, n, 3) float64.
     """
-    model = _model(template)
+    model = _model(template, None)
     t, s, d = bv.translations, bv.scales, bv.displacements
     if d.shape[-2:] != (model.n, 3) or d.shape[:-2] != t.shape[:-2]:
         raise TopologyError(
