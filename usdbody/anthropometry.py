@@ -242,3 +242,170 @@ def load_landmarks(path=None) -> Landmarks:
         except OSError as exc:
             raise ParameterError(f"landmarks: cannot read {str(path)!r} ({exc.strerror})") from exc
     return Landmarks.from_json(text)
+
+
+# ----------------------------------------------------------------------------- mesh cutting
+
+
+class _RegionMesh:
+    """The polygons of one vertex region, as edge and corner arrays ready for cutting.
+
+    edge_a, edge_b : (n_edges,) int64 endpoint vertex indices
+    corner_edge : (n_corners,) int64 local edge of each polygon corner, corners grouped by polygon
+    """
+
+    def __init__(self, counts, indices, region):
+        counts = np.asarray(counts, np.int64)
+        indices = np.asarray(indices, np.int64)
+        face = np.repeat(np.arange(counts.size), counts)
+        start = np.cumsum(counts) - counts
+        nxt = np.arange(indices.size) + 1
+        ends = start + counts  # a polygon's last corner closes onto its first
+        nxt[ends - 1] = start
+        a, b = indices, indices[nxt]
+        if region is not None:
+            inside = np.zeros(int(indices.max()) + 1, bool)
+            inside[region[region <= indices.max()]] = True
+            keep_face = np.ones(counts.size, bool)
+            np.logical_and.at(keep_face, face, inside[indices])
+            keep = keep_face[face]
+            a, b = a[keep], b[keep]
+        key = np.minimum(a, b) * (int(indices.max()) + 1) + np.maximum(a, b)
+        uniq, self.corner_edge = np.unique(key, return_inverse=True)
+        n = int(indices.max()) + 1
+        self.edge_a, self.edge_b = uniq // n, uniq % n
+        self.corner_edge = self.corner_edge.reshape(-1)
+
+
+_MESH_CACHE: dict = {}
+
+
+def _region_mesh(counts, indices, region) -> _RegionMesh:
+    counts = np.ascontiguousarray(counts, np.int64)
+    indices = np.ascontiguousarray(indices, np.int64)
+    reg = None if region is None else np.ascontiguousarray(region, np.int64)
+    key = (hash(counts.tobytes()), hash(indices.tobytes()), None if reg is None else hash(reg.tobytes()))
+    mesh = _MESH_CACHE.get(key)
+    if mesh is None:
+        if len(_MESH_CACHE) > 64:
+            _MESH_CACHE.clear()
+        mesh = _MESH_CACHE[key] = _RegionMesh(counts, indices, reg)
+    return mesh
+
+
+def _plane_basis(normals):
+    """normals (B, 3) unit -> u, v (B, 3) unit, completing a right-handed frame (u, v, n)."""
+    ref = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    u = np.cross(normals, ref)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(normals, u)
+
+
+@dataclass(frozen=True)
+class _Sections:
+    """perimeter, area : (B, K) convex-hull perimeter and area (m, m^2); n_points : (B, K) int."""
+
+    perimeter: np.ndarray
+    area: np.ndarray
+    n_points: np.ndarray
+
+
+def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
+    """Convex hulls of plane sections of many bodies at many levels.
+
+    points : (B, n_vertices, 3); normals : (B, 3) unit; levels : (B, K) plane offsets along the normal;
+    seeds : (B, K, 3) a point in each plane, inside (or nearest to) the loop the tape goes around.
+    With select_all the hull spans every loop of the section instead.
+    """
+    n_b, n_k = levels.shape
+    pa, pb = points[:, mesh.edge_a], points[:, mesh.edge_b]  # (B, E, 3)
+    ha = np.einsum("bec,bc->be", pa, normals)
+    hb = np.einsum("bec,bc->be", pb, normals)
+    above_a = ha[:, :, None] >= levels[:, None, :]
+    cross = above_a != (hb[:, :, None] >= levels[:, None, :])  # (B, E, K)
+    b_i, e_i, k_i = np.nonzero(cross)
+    node_of = np.full(cross.shape, -1, np.int64)
+    node_of[b_i, e_i, k_i] = np.arange(b_i.size)
+    t = (levels[b_i, k_i] - ha[b_i, e_i]) / (hb[b_i, e_i] - ha[b_i, e_i])
+    xyz = pa[b_i, e_i] + t[:, None] * (pb[b_i, e_i] - pa[b_i, e_i])
+    u_ax, v_ax = _plane_basis(normals)
+    rel = xyz - seeds[b_i, k_i]
+    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[b_i]), np.einsum("nc,nc->n", rel, v_ax[b_i])], 1)
+    group = b_i * n_k + k_i
+    n_groups = n_b * n_k
+
+    if select_all:
+        chosen = np.ones(b_i.size, bool)
+    else:
+        # A closed polygon crosses a plane an even number of times, so consecutive crossing
+        # corners of one polygon, in (body, level, corner) order, pair up into section segments.
+        cb, ck, cc = np.nonzero(cross[:, mesh.corner_edge, :].transpose(0, 2, 1))
+        nodes = node_of[cb, mesh.corner_edge[cc], ck]
+        s0, s1 = nodes[0::2], nodes[1::2]
+        n_nodes = b_i.size
+        graph = coo_matrix((np.ones(s0.size, np.int8), (s0, s1)), shape=(n_nodes, n_nodes))
+        n_comp, label = connected_components(graph, directed=False)
+        # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
+        u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
+        straddle = (v0 > 0) != (v1 > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
+        hits = np.bincount(label[s0], weights=(straddle & (u_hit > 0)), minlength=n_comp)
+        outside = (np.round(hits).astype(np.int64) % 2) == 0
+        dist = np.full(n_comp, np.inf)
+        np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
+        comp_group = np.zeros(n_comp, np.int64)
+        comp_group[label] = group
+        order = np.lexsort((dist, outside, comp_group))
+        first = np.ones(order.size, bool)
+        first[1:] = comp_group[order[1:]] != comp_group[order[:-1]]
+        picked = np.zeros(n_comp, bool)
+        picked[order[first]] = True
+        chosen = picked[label]
+
+    perimeter = np.zeros(n_groups)
+    area = np.zeros(n_groups)
+    n_points = np.bincount(group[chosen], minlength=n_groups)
+    order = np.argsort(group[chosen], kind="stable")
+    sel_uv = uv[chosen][order]
+    bounds = np.concatenate([[0], np.cumsum(n_points)])
+    for g in np.nonzero(n_points >= 3)[0]:
+        pts = sel_uv[bounds[g] : bounds[g + 1]]
+        try:
+            hull = ConvexHull(pts)
+        except QhullError:
+            continue  # collinear or coincident points: a section of zero area
+        perimeter[g], area[g] = hull.area, hull.volume  # in 2-D qhull's "area" is the perimeter
+    shape = (n_b, n_k)
+    return _Sections(perimeter.reshape(shape), area.reshape(shape), n_points.reshape(shape))
+
+
+def girth(points, counts, indices, plane_point, plane_normal, region=None, seed=None) -> float:
+    """Tape girth (m): convex-hull perimeter of one mesh's section by one plane.
+
+    points : (n_vertices, 3); counts : (n_faces,) polygon sizes; indices : (sum(counts),) vertex ids;
+    plane_point, plane_normal : (3,); region : optional (k,) vertex ids, only polygons entirely inside
+    are cut; seed : optional (3,) point: keep only the loop around it (or nearest to it), else the
+    hull spans every loop in the plane. Raises InputError if the section encloses no area.
+    """
+    p = np.asarray(points, np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise TopologyError(f"girth: points must be (n_vertices, 3), got shape {p.shape}")
+    n = np.asarray(plane_normal, np.float64).reshape(3)
+    norm = np.linalg.norm(n)
+    if not np.isfinite(norm) or norm == 0:
+        raise ParameterError(f"girth: plane_normal {n.tolist()} must be a non-zero finite vector")
+    n = n / norm
+    q = np.asarray(plane_point, np.float64).reshape(3)
+    s = q if seed is None else np.asarray(seed, np.float64).reshape(3)
+    level = float(q @ n)
+    s = s - (s @ n - level) * n
+    mesh = _region_mesh(counts, indices, None if region is None else np.unique(region))
+    sec = _cut(p[None], mesh, n[None], np.array([[level]]), s[None, None], select_all=seed is None)
+    if sec.area[0, 0] < _MIN_SECTION_AREA:
+        raise InputError(
+            f"girth: the section by the plane through {q.tolist()} with normal {n.tolist()} "
+            f"encloses {sec.area[0, 0]:.3g} m^2 over {int(sec.n_points[0, 0])} points; "
+            f"expected a section of area > {_MIN_SECTION_AREA:g} m^2"
+        )
+    return float(sec.perimeter[0, 0])
