@@ -19,16 +19,18 @@ BACKGROUND = np.array([0.925, 0.925, 0.92])  # light grey, sRGB 0..1
 GROUND_COLOUR = (150, 150, 150)
 TEXT_COLOUR = (45, 45, 50)
 TITLE_COLOUR = (120, 120, 125)
-ALBEDO = np.array([0.80, 0.62, 0.50])  # warm clay, linear 0..1
+ALBEDO = np.array([0.74, 0.55, 0.44])  # warm clay, linear 0..1
 BONE_COLOUR = (20, 90, 200)
 JOINT_COLOUR = (225, 60, 20)
 
 # View-space lights (x right, y up, z towards the camera): a key light from the
 # upper left front, a weaker fill from the right and a rim term that brightens
 # grazing normals so the silhouette reads against the background.
-AMBIENT = 0.16
-LIGHTS = ((np.array([-0.45, 0.55, 0.70]), 0.80), (np.array([0.80, 0.10, 0.45]), 0.30))
-RIM = 0.22
+AMBIENT = 0.12
+LIGHTS = ((np.array([-0.60, 0.50, 0.60]), 0.90), (np.array([0.75, 0.00, 0.35]), 0.22))
+RIM = 0.15
+OUTLINE_SHADE = 0.55   # contour pixels are darkened by this factor
+OUTLINE_DEPTH = 0.04   # metres of depth step that count as a contour
 
 # Camera frames as rows (screen right, screen up, towards camera) in world space.
 # Front: camera on +Z looking along -Z.  Side: camera on -X looking along +X, so
@@ -325,7 +327,29 @@ def _render_panel(pts, tris, frame, xy, width, height, ss) -> np.ndarray:
     depth = -(pts @ frame[2])  # distance along the viewing direction
     tri_id, bary = rasterise(xy, depth, tris, height * ss, width * ss)
     img = shade(tri_id, bary, tris, normals @ frame.T, face_normals @ frame.T)
+    img[outline(tri_id, bary, tris, depth, ss)] *= OUTLINE_SHADE
     return img.reshape(height, ss, width, ss, 3).mean(axis=(1, 3))
+
+
+def outline(tri_id: np.ndarray, bary: np.ndarray, tris: np.ndarray, depth: np.ndarray,
+            step: int = 1) -> np.ndarray:
+    """Contour pixels: (h, w) bool, set on covered pixels whose neighbour ``step`` pixels
+    away (4 directions) is empty or nearer by more than OUTLINE_DEPTH metres.
+
+    tri_id : (h, w) int, -1 empty; bary : (h, w, 3); tris : (t, 3); depth : (n,).
+    Marking the farther side of a depth step outlines the nearer part (an arm in
+    front of the torso) with a line about ``step`` pixels wide.
+    """
+    hit = tri_id >= 0
+    z = np.full(tri_id.shape, -np.inf)  # empty counts as infinitely near: it always outlines
+    z[hit] = np.einsum("fk,fk->f", bary[hit], depth[tris[tri_id[hit]]])
+    edge = np.zeros_like(hit)
+    pad = np.pad(z, step, constant_values=-np.inf)
+    h, w = z.shape
+    for dy, dx in ((-step, 0), (step, 0), (0, -step), (0, step)):
+        near = pad[step + dy:step + dy + h, step + dx:step + dx + w]
+        edge |= near < z - OUTLINE_DEPTH
+    return edge & hit
 
 
 def _disc_offsets(radius: float) -> np.ndarray:
