@@ -429,18 +429,19 @@ def reference_joints(source: MakeHumanSource, spec: RigSpec, full_points: np.nda
 
 
 def _blender_vec_roll_to_mat3(nor: np.ndarray, roll: np.ndarray) -> np.ndarray:
-    """Blender's ``vec_roll_to_mat3_normalized``, vectorised, in Blender's frame.
+    """Blender's ``vec_roll_to_mat3_normalized`` (armature.cc), vectorised, in Blender's frame.
 
     nor : (m, 3) unit bone directions ; roll : (m,) radians.
     Returns (m, 3, 3) whose ROWS are the bone's X, Y, Z axes (Blender's columns).
     """
     x, y, z = nor[:, 0], nor[:, 1], nor[:, 2]
-    safe, critical = 6.1e-3, 2.5e-4
-    theta = 1.0 + y
     theta_alt = x * x + z * z
-    regular = (theta > safe) | (theta_alt > critical * critical)
-    # Near -Y, 1+y loses precision; Blender re-derives it from x, z by the sqrt series.
-    theta = np.where(theta > safe, theta, theta_alt * 0.5 + theta_alt * theta_alt * 0.125)
+    # Blender computes theta = 1 + y in float32 and, near -Y, falls back to a series or
+    # to a fixed frame below thresholds (6.1e-3, 2.5e-4) that leave Y up to 2.5e-4 off
+    # the bone. In float64 the exact identity 1 + y = (x^2 + z^2) / (1 - y) for y < 0
+    # keeps full precision, so only the exact singularity needs the fixed frame.
+    regular = (y >= 0) | (theta_alt > 0.0)
+    theta = np.where(y >= 0, 1.0 + y, theta_alt / (1.0 - np.minimum(y, 0.0)))
     theta = np.where(regular, theta, 1.0)
     b = np.zeros((len(nor), 3, 3))
     b[:, 0] = np.stack([1 - x * x / theta, -x, -x * z / theta], axis=1)
