@@ -1,0 +1,54 @@
+"""``usdbody import-meshes``: registered scans (OBJ/PLY in template vertex order) to a correspondence set."""
+
+from __future__ import annotations
+
+NAME = "import-meshes"
+HELP = "import registered scans (OBJ/PLY in template vertex order) as a correspondence set"
+DESCRIPTION = """Import bodies given as OBJ or PLY files that keep the template's vertex order (read
+with trimesh, never merging or reordering vertices). Faces are checked against the template.
+Each body is named after its file, without the extension.
+
+example:
+  usdbody import-meshes --template sample_assets/template.usda scans/*.obj --sex female --out scans.usdc"""
+
+
+def add_arguments(p):
+    p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
+    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--sex", choices=("female", "male"), default="female", help="sex of every body (default female)")
+    p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")
+    p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..errors import ParameterError
+    from ..meshfiles import read_mesh_points
+    from ..types import BodySet
+    from ..usdio import examples as examples_io
+    from ..usdio import skel as skel_io
+    from ..usdio.stage import check_output_path
+
+    out = check_output_path(args.out)
+    if not (np.isfinite(args.scale) and args.scale > 0):
+        raise ParameterError(f"--scale {args.scale}: expected a positive number")
+    template = skel_io.read_template(args.template)
+    names, points, prov = [], [], []
+    seen = {}
+    for f in args.files:
+        name = Path(f).stem
+        ident = examples_io.identifier(name)
+        if ident in seen:
+            raise ParameterError(f"{f}: body name {name!r} repeats that of {seen[ident]}")
+        seen[ident] = f
+        points.append(read_mesh_points(f, template, scale=args.scale, up=args.up))
+        names.append(name)
+        prov.append({"source_file": str(Path(f).resolve().name)})
+    bodies = BodySet(names=names, sexes=[args.sex] * len(names), points=np.stack(points), provenance=prov)
+    examples_io.write_examples(template, bodies, out)
+    print(f"{out}: {len(names)} bodies imported")
+    return 0

@@ -1,0 +1,99 @@
+"""OBJ and PLY files of bodies in template vertex order: reading (via trimesh) and OBJ writing."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, OutputError, TopologyError
+
+MESH_SUFFIXES = (".obj", ".ply")
+
+
+def fan_triangles(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Fan-triangulate polygons.
+
+    counts : (n_faces,) int ; indices : (n_corners,) int
+    Returns (n_triangles, 3) int64: polygon (v0, v1, ..., vk) -> (v0, vi, vi+1).
+    """
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    n_tri = counts - 2
+    face = np.repeat(np.arange(len(counts)), n_tri)
+    local = np.arange(n_tri.sum()) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri)
+    s = starts[face]
+    return np.stack([indices[s], indices[s + local + 1], indices[s + local + 2]], axis=1)
+
+
+def _canonical(tris: np.ndarray) -> np.ndarray:
+    """Triangles as sorted vertex triples, rows sorted: independent of corner order and face order."""
+    t = np.sort(np.asarray(tris, dtype=np.int64), axis=1)
+    return t[np.lexsort(t.T[::-1])]
+
+
+def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.ndarray:
+    """Points of an OBJ/PLY body in template order, in metres, Y-up.
+
+    path : file ; template : usdbody.types.Template (for the vertex count and faces)
+    scale : metres per file unit ; up : the file's up axis, "y" or "z"
+    Returns (n_vertices, 3) float64.
+    """
+    import trimesh
+
+    path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise InputError(f"{path}: expected an .obj or .ply file, got {path.suffix or 'no suffix'!r}")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    try:
+        # process=False and maintain_order=True: never merge or reorder vertices.
+        mesh = trimesh.load(str(path), process=False, maintain_order=True, force="mesh")
+    except Exception as exc:
+        raise InputError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
+    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    if len(verts) != template.n_vertices:
+        raise TopologyError(f"{path}: has {len(verts)} vertices, expected the template's {template.n_vertices}")
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    expected = fan_triangles(template.face_vertex_counts, template.face_vertex_indices)
+    if faces.shape != expected.shape or not np.array_equal(_canonical(faces), _canonical(expected)):
+        raise TopologyError(f"{path}: faces differ from the template's ({len(faces)} triangles found, "
+                            f"{len(expected)} expected after triangulating the template)")
+    if not np.isfinite(verts).all():
+        bad = int(np.argmax(~np.isfinite(verts).all(axis=1)))
+        raise InputError(f"{path}: vertex {bad} has a non-finite coordinate {verts[bad].tolist()}")
+    pts = verts * float(scale)
+    if up.lower() == "z":
+        pts = np.stack([pts[:, 0], pts[:, 2], -pts[:, 1]], axis=1)
+    elif up.lower() != "y":
+        raise InputError(f"up axis {up!r}: expected 'y' or 'z'")
+    return pts
+
+
+def write_obj(path, points: np.ndarray, counts: np.ndarray, indices: np.ndarray, name: str = "body") -> Path:
+    """Write an OBJ (polygons as authored, vertex order kept) atomically.
+
+    points : (n_vertices, 3) float64 metres ; counts : (n_faces,) ; indices : (n_corners,)
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{path}: output folder {folder} does not exist")
+    lines = [f"# usdbody body {name}, metres, Y up\n", f"o {name}\n"]
+    lines.extend("v %.9g %.9g %.9g\n" % tuple(p) for p in np.asarray(points, dtype=np.float64))
+    idx = np.asarray(indices, dtype=np.int64) + 1
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    lines.extend("f " + " ".join(map(str, idx[a:b])) + "\n" for a, b in zip(starts[:-1], starts[1:]))
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(folder))
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.writelines(lines)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
