@@ -202,6 +202,16 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
                    reference_joints=ref)
 
 
+def topology_from_stage(stage: Usd.Stage) -> tuple:
+    """(face_vertex_counts, face_vertex_indices) of the set's shared topology."""
+    root = stage.GetDefaultPrim()
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(root.GetPath().AppendChild(TOPOLOGY)))
+    if not mesh:
+        mesh = UsdGeom.Mesh(_example_prims(stage, stage.GetRootLayer().identifier)[0])
+    return (np.asarray(mesh.GetFaceVertexCountsAttr().Get(), dtype=np.int32),
+            np.asarray(mesh.GetFaceVertexIndicesAttr().Get(), dtype=np.int32))
+
+
 def reference_joint_names(path) -> tuple:
     stage = stage_io.open_stage(path)
     a = stage.GetDefaultPrim().GetAttribute("usdbody:referenceJointNames")

@@ -1,0 +1,67 @@
+"""``usdbody measure``: stature, girths, hip-to-waist ratio and body-fat % of bodies in a file."""
+
+from __future__ import annotations
+
+NAME = "measure"
+HELP = "measure stature, girths, hip-to-waist ratio and body-fat % (Hodgdon-Friedl)"
+DESCRIPTION = """Measure bodies in the template's topology and dress pose: stature; neck, natural
+waist, abdomen, hip, chest, thigh, upper-arm and calf girths (tape-style: convex hull of the part's
+cross-section); hip-to-waist ratio; body-fat % by the Hodgdon-Friedl DoD equations (the body's sex
+picks the equation). Lengths in cm.
+
+FILE is a template or rigged body, a correspondence set (every body, or --body NAME), an asset
+with variants (its selected variant, --variant NAME, or --all-variants), or an OBJ/PLY in
+template order (with --template).
+
+examples:
+  usdbody measure sample_assets/examples_female.usdc --body female_000
+  usdbody measure person_variants.usda --all-variants --json"""
+
+
+def add_arguments(p):
+    p.add_argument("file", help="USD, OBJ or PLY file")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
+    g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to measure")
+    p.add_argument("--sex", choices=("female", "male"), help="override (or supply) the body's sex")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("--variant", metavar="NAME", help="measure this variant of the bodyShape variant set")
+    v.add_argument("--all-variants", action="store_true", help="measure every variant")
+    p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def measure_loaded(bodies):
+    """Measurements of LoadedBody records (grouped by topology, in input order)."""
+    import numpy as np
+
+    from ..anthropometry import measure
+
+    first = bodies[0]
+    return measure(np.stack([b.points for b in bodies]), first.face_vertex_counts, first.face_vertex_indices,
+                   [b.sex for b in bodies], names=[b.name for b in bodies])
+
+
+def run(args) -> int:
+    import json
+
+    from ..anthropometry import MEASUREMENT_FIELDS
+    from ..usdio import skel as skel_io
+    from ..usdio.bodies import load_bodies
+
+    template = skel_io.read_template(args.template) if args.template else None
+    bodies = load_bodies(args.file, body=args.body, prim=args.prim, template=template, sex=args.sex,
+                         variant=args.variant, all_variants=args.all_variants)
+    m = measure_loaded(bodies)
+    records = m.as_records()
+    for r, b in zip(records, bodies):
+        r["variant"] = b.variant
+    if args.json:
+        keys = ("name", "sex", "variant") + MEASUREMENT_FIELDS
+        print(json.dumps({"bodies": [{k: r[k] for k in keys} for r in records]}, indent=2))
+        return 0
+    from ..report import format_table
+
+    cols = ["name", "variant", "sex"] + list(MEASUREMENT_FIELDS)
+    print(format_table(records, cols))
+    return 0

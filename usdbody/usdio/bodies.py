@@ -1,0 +1,114 @@
+"""Bodies from any input a command accepts: rigged assets, variant assets, correspondence sets, mesh files."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pxr import Usd
+
+from ..errors import InputError, ParameterError, UsdFormatError
+from ..types import SEXES, Template
+from . import examples as examples_io
+from . import skel as skel_io
+from . import stage as stage_io
+
+DEFAULT_VARIANT_SET = "bodyShape"
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedBody:
+    """One body read from a file.
+
+    points : (n_vertices, 3) float64 metres Y-up, dress pose
+    rigged : the body's own Template when the input was a UsdSkel asset, else None
+    """
+
+    name: str
+    sex: str
+    points: np.ndarray
+    variant: str = ""
+    rigged: Template | None = None
+    provenance: dict = field(default_factory=dict)
+    face_vertex_counts: np.ndarray | None = None
+    face_vertex_indices: np.ndarray | None = None
+
+
+def _sex(value, override, what):
+    sex = override or (str(value) if value else "")
+    if not sex:
+        raise ParameterError(f"{what}: its sex is not recorded; pass --sex female or --sex male")
+    if sex not in SEXES:
+        raise ParameterError(f"{what}: sex {sex!r}, expected one of {', '.join(SEXES)}")
+    return sex
+
+
+def variant_names(stage: Usd.Stage, root: Usd.Prim, variant_set: str = DEFAULT_VARIANT_SET) -> list:
+    vsets = root.GetVariantSets()
+    if not vsets.HasVariantSet(variant_set):
+        return []
+    return list(vsets.GetVariantSet(variant_set).GetVariantNames())
+
+
+def read_variant(stage: Usd.Stage, root: Usd.Prim, variant: str, variant_set: str = DEFAULT_VARIANT_SET) -> Template:
+    """The template-like body of one variant, composed through a session-layer selection."""
+    names = variant_names(stage, root, variant_set)
+    if variant not in names:
+        raise UsdFormatError(f"{stage.GetRootLayer().identifier}: {root.GetPath()} has no variant {variant!r} in "
+                             f"{variant_set!r} (variants: {', '.join(names) or 'none'})")
+    session = stage.GetSessionLayer()
+    with Usd.EditContext(stage, session):
+        root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
+    try:
+        return skel_io.template_from_prim(stage, root)
+    finally:
+        session.Clear()
+
+
+def load_bodies(path, *, body: str | None = None, prim: str | None = None, template: Template | None = None,
+                sex: str | None = None, variant: str | None = None, all_variants: bool = False,
+                variant_set: str = DEFAULT_VARIANT_SET) -> list:
+    """Every body a command should act on, as LoadedBody records.
+
+    path : a template or rigged body, a variant asset (its selected variant, ``variant``, or each
+        with ``all_variants``), a correspondence set (all bodies or ``body``), or an OBJ/PLY file
+        in template order (needs ``template``).
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".obj", ".ply"):
+        if template is None:
+            raise InputError(f"{path}: a mesh file needs --template to check its vertex order and faces")
+        from ..meshfiles import read_mesh_points
+
+        pts = read_mesh_points(path, template)
+        return [LoadedBody(path.stem, _sex(None, sex, str(path)), pts, face_vertex_counts=template.face_vertex_counts,
+                           face_vertex_indices=template.face_vertex_indices)]
+    stage = stage_io.open_stage(path)
+    if examples_io.is_example_set(stage):
+        if variant or all_variants:
+            raise InputError(f"{path}: a correspondence set has no variants")
+        bodies = examples_io.examples_from_stage(stage, template, [body] if body else None)
+        counts, indices = examples_io.topology_from_stage(stage)
+        return [LoadedBody(n, _sex(s, sex, f"{path}:{n}"), bodies.points[i], provenance=dict(bodies.provenance[i]),
+                           face_vertex_counts=counts, face_vertex_indices=indices)
+                for i, (n, s) in enumerate(zip(bodies.names, bodies.sexes))]
+    if body:
+        raise InputError(f"{path}: --body names a body of a correspondence set; this file is a rigged asset "
+                         f"(use --prim for a prim path)")
+    root = skel_io.find_skel_root(stage, prim)
+    names = variant_names(stage, root, variant_set)
+    if variant and not names:
+        raise UsdFormatError(f"{path}: {root.GetPath()} has no variant set {variant_set!r}")
+    chosen = names if all_variants else ([variant] if variant else [None])
+    out = []
+    for v in chosen:
+        t = read_variant(stage, root, v, variant_set) if v else skel_io.template_from_prim(stage, root)
+        if template is not None:
+            skel_io.check_topology(template, t.points, t.face_vertex_counts, t.face_vertex_indices,
+                                   f"{path}:{root.GetPath()}")
+        what = f"{path}:{root.GetPath()}" + (f" variant {v}" if v else "")
+        out.append(LoadedBody(root.GetName(), _sex(dict(t.info).get("sex"), sex, what), t.points,
+                              variant=v or "", rigged=t, face_vertex_counts=t.face_vertex_counts,
+                              face_vertex_indices=t.face_vertex_indices))
+    return out
