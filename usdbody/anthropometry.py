@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-import math
+import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -210,7 +210,9 @@ class Landmarks:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1)
+        text = json.dumps(self.to_dict(), indent=1)
+        # Keep flat lists of numbers on one line so the file stays readable.
+        return re.sub(r"\[\s+([-\d.,\s]+?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "Landmarks":
@@ -409,3 +411,211 @@ def girth(points, counts, indices, plane_point, plane_normal, region=None, seed=
             f"expected a section of area > {_MIN_SECTION_AREA:g} m^2"
         )
     return float(sec.perimeter[0, 0])
+
+
+# ----------------------------------------------------------------------------- body fat
+
+
+def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abdomen_cm=None):
+    """Body fat % by the Hodgdon-Friedl (US DoD) circumference equations, inputs in cm.
+
+    Women: 163.205 log10(waist + hip - neck) - 97.684 log10(height) - 78.387;
+    men: 86.010 log10(abdomen - neck) - 70.041 log10(height) + 36.76, lengths in inches.
+    sex : "female"/"male" or a sequence of them, (n,); lengths : scalars or (n,) arrays.
+    Returns a float for one body, else (n,) float64.
+    """
+    scalar = isinstance(sex, str)
+    sexes = np.array([sex] if scalar else list(sex), dtype=object)
+    bad = [s for s in sexes if s not in SEXES]
+    if bad:
+        raise ParameterError(f"hodgdon_fat_percent: sex {bad[0]!r} is not one of {list(SEXES)}")
+    female = sexes == "female"
+
+    def inches(name, v, needed):
+        if v is None:
+            if needed:
+                raise ParameterError(f"hodgdon_fat_percent: {name} is required for the {needed} equation")
+            return np.full(sexes.shape, np.nan)
+        return np.broadcast_to(np.asarray(v, np.float64), sexes.shape) / _CM_PER_INCH
+
+    h = inches("height_cm", height_cm, "female or male")
+    neck = inches("neck_cm", neck_cm, "female or male")
+    waist = inches("waist_cm", waist_cm, "female" if female.any() else "")
+    hip = inches("hip_cm", hip_cm, "female" if female.any() else "")
+    abdomen = inches("abdomen_cm", abdomen_cm, "male" if (~female).any() else "")
+    span = np.where(female, waist + hip - neck, abdomen - neck)
+    if np.any(~(h > 0)) or np.any(~(span > 0)):
+        i = int(np.nonzero(~(h > 0) | ~(span > 0))[0][0])
+        what = "waist + hip - neck" if female[i] else "abdomen - neck"
+        raise ParameterError(
+            f"hodgdon_fat_percent: body {i} has height {h[i] * _CM_PER_INCH:.4g} cm and "
+            f"{what} = {span[i] * _CM_PER_INCH:.4g} cm; both must be > 0"
+        )
+    with np.errstate(invalid="ignore"):
+        women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
+        men = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
+    out = np.where(female, women, men)
+    return float(out[0]) if scalar and np.ndim(height_cm) == 0 else out
+
+
+# ----------------------------------------------------------------------------- measuring bodies
+
+
+@dataclass(frozen=True, eq=False)
+class Measurements:
+    """Measurements of n bodies: names, sexes (n,) tuples and one (n,) float64 array per field.
+
+    Lengths in cm; hip_waist_ratio = hip / waist; fat_percent by Hodgdon-Friedl.
+    """
+
+    names: tuple
+    sexes: tuple
+    stature_cm: np.ndarray
+    neck_cm: np.ndarray
+    waist_cm: np.ndarray
+    abdomen_cm: np.ndarray
+    hip_cm: np.ndarray
+    chest_cm: np.ndarray
+    thigh_cm: np.ndarray
+    upper_arm_cm: np.ndarray
+    calf_cm: np.ndarray
+    hip_waist_ratio: np.ndarray
+    fat_percent: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "names", tuple(str(n) for n in self.names))
+        object.__setattr__(self, "sexes", tuple(str(s) for s in self.sexes))
+        for f in MEASUREMENT_FIELDS:
+            a = np.array(getattr(self, f), np.float64, copy=True).reshape(-1)
+            if a.shape != (len(self.names),):
+                raise ParameterError(f"Measurements: {f} has {a.size} values for {len(self.names)} bodies")
+            a.setflags(write=False)
+            object.__setattr__(self, f, a)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def column(self, field: str) -> np.ndarray:
+        """(n,) float64 values of one of MEASUREMENT_FIELDS."""
+        if field not in MEASUREMENT_FIELDS:
+            raise ParameterError(f"measurement {field!r} is unknown; fields: {', '.join(MEASUREMENT_FIELDS)}")
+        return getattr(self, field)
+
+    def as_records(self) -> list:
+        """One dict per body: name, sex and every field as a float."""
+        return [
+            {"name": n, "sex": s, **{f: float(getattr(self, f)[i]) for f in MEASUREMENT_FIELDS}}
+            for i, (n, s) in enumerate(zip(self.names, self.sexes))
+        ]
+
+
+def _check_bodies(points, n_vertices, names):
+    """points: (B, n, 3) array or sequence of (n, 3) -> (B, n, 3) float64, names (B,) tuple."""
+    if isinstance(points, np.ndarray) and points.ndim == 2:
+        points = points[None]
+    bodies = [np.asarray(p, np.float64) for p in points]
+    if names is None:
+        names = tuple(f"body_{i}" for i in range(len(bodies)))
+    else:
+        names = (str(names),) if isinstance(names, str) else tuple(str(n) for n in names)
+        if len(names) != len(bodies):
+            raise ParameterError(f"measure: {len(names)} names for {len(bodies)} bodies")
+    if not bodies:
+        raise ParameterError("measure: no bodies given; expected points of shape (n_bodies, n_vertices, 3)")
+    for name, p in zip(names, bodies):
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] != n_vertices:
+            raise TopologyError(
+                f"body {name!r}: points of shape {p.shape}, expected ({n_vertices}, 3), "
+                f"the template's {n_vertices} vertices"
+            )
+        if not np.all(np.isfinite(p)):
+            raise InputError(f"body {name!r}: points hold NaN or infinite coordinates; expected finite metres")
+    return np.stack(bodies), names
+
+
+def _check_faces(counts, indices, n_vertices):
+    counts = np.asarray(counts, np.int64).reshape(-1)
+    indices = np.asarray(indices, np.int64).reshape(-1)
+    if counts.size == 0 or counts.min() < 3 or counts.sum() != indices.size:
+        raise TopologyError(
+            f"measure: face_vertex_counts (n={counts.size}, sum {int(counts.sum())}) must be >= 3 each "
+            f"and sum to len(face_vertex_indices) = {indices.size}"
+        )
+    if indices.min() < 0 or indices.max() >= n_vertices:
+        raise TopologyError(
+            f"measure: face_vertex_indices span [{int(indices.min())}, {int(indices.max())}], "
+            f"expected [0, {n_vertices - 1}] for the template's {n_vertices} vertices"
+        )
+    return counts, indices
+
+
+def _check_sexes(sexes, names):
+    sexes = (sexes,) * len(names) if isinstance(sexes, str) else tuple(sexes)
+    if len(sexes) != len(names):
+        raise ParameterError(f"measure: {len(sexes)} sexes for {len(names)} bodies")
+    for name, s in zip(names, sexes):
+        if s not in SEXES:
+            raise ParameterError(f"body {name!r}: sex {s!r} is not one of {list(SEXES)}")
+    return sexes
+
+
+def _girth_planes(points, lm: GirthLandmark):
+    """Planes of one landmark on B bodies: normals (B, 3), levels (B, K), seeds (B, K, 3)."""
+    a = points[:, lm.from_vertices].mean(axis=1)
+    b = points[:, lm.to_vertices].mean(axis=1)
+    fr = np.linspace(lm.fractions[0], lm.fractions[1], int(lm.samples))
+    centres = a[:, None] + fr[None, :, None] * (b - a)[:, None]  # (B, K, 3)
+    if lm.uses_up_normal:
+        normals = np.broadcast_to(UP, a.shape).copy()
+    else:
+        normals = points[:, lm.normal_to].mean(axis=1) - points[:, lm.normal_from].mean(axis=1)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    levels = np.einsum("bkc,bc->bk", centres, normals)
+    if lm.seed.size:
+        s = points[:, lm.seed].mean(axis=1)  # (B, 3)
+        off = np.einsum("bc,bc->b", s, normals)[:, None] - levels  # (B, K)
+        seeds = s[:, None, :] - off[..., None] * normals[:, None, :]
+    else:
+        seeds = centres
+    return normals, levels, seeds
+
+
+def _measure_girth(points, counts, indices, lm: GirthLandmark, regions, names) -> np.ndarray:
+    """(B,) girth in metres of one landmark on every body."""
+    normals, levels, seeds = _girth_planes(points, lm)
+    if not np.all(np.isfinite(normals)):
+        i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
+        raise InputError(f"body {names[i]!r}: the {lm.name} plane's normal vertices coincide; "
+                         f"expected two distinct vertex sets along the part")
+    mesh = _region_mesh(counts, indices, regions[lm.region])
+    sec = _cut(points, mesh, normals, levels, seeds)
+    bad = sec.area < _MIN_SECTION_AREA
+    if bad.any():
+        i, k = (int(x[0]) for x in np.nonzero(bad))
+        raise InputError(
+            f"body {names[i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
+            f"{int(sec.n_points[i, k])} points) encloses {sec.area[i, k]:.3g} m^2; expected a closed "
+            f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
+        )
+    pick = np.min if lm.pick == "min" else np.max
+    return pick(sec.perimeter, axis=1)
+
+
+def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=None) -> Measurements:
+    """Measure bodies in the template's topology and dress pose.
+
+    points : (n_bodies, n_vertices, 3) or (n_vertices, 3) float, metres, +Y up;
+    faces_counts : (n_faces,) polygon sizes; faces_indices : (sum(faces_counts),) vertex ids;
+    sexes : "female"/"male" or a sequence of n_bodies of them (picks the Hodgdon equation);
+    landmarks : Landmarks, default load_landmarks(); names : optional sequence of n_bodies str.
+    """
+    lm = load_landmarks() if landmarks is None else landmarks
+    pts, names = _check_bodies(points, lm.n_vertices, names)
+    sexes = _check_sexes(sexes, names)
+    counts, indices = _check_faces(faces_counts, faces_indices, lm.n_vertices)
+    cm = {f"{g}_cm": 100.0 * _measure_girth(pts, counts, indices, lm.girths[g], lm.regions, names)
+          for g in GIRTH_NAMES}
+    stature = 100.0 * (pts[:, :, 1].max(axis=1) - pts[:, :, 1].min(axis=1))
+    fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"])
+    return Measurements(names, sexes, stature_cm=stature, hip_waist_ratio=cm["hip_cm"] / cm["waist_cm"],
+                        fat_percent=fat, **cm)
