@@ -46,7 +46,7 @@ _PAD = 20           # horizontal pixels left and right of a body in its column
 _TOP = 34           # pixels above the tallest body (holds the row title)
 _LABEL_SCALE = 2
 _LABEL_GAP = 10     # pixels between the ground line and the label
-_CHUNK = 1 << 19    # candidate pixels rasterised per batch (bounds memory)
+_CHUNK = 1 << 16    # candidate pixels rasterised per batch (bounds memory)
 _EPS = 1e-9         # inclusive edge test so shared edges leave no cracks
 
 
@@ -140,14 +140,23 @@ def rasterise(xy: np.ndarray, depth: np.ndarray, tris: np.ndarray, height: int, 
     tri_id = np.full(height * width, -1, dtype=np.int64)
     bary = np.zeros((height * width, 3))
     if pix_l:
-        pix, z = np.concatenate(pix_l), np.concatenate(z_l)
-        order = np.lexsort((z, pix))  # stable: equal depths keep triangle order
-        ps = pix[order]
-        win = order[np.r_[True, ps[1:] != ps[:-1]]] if ps.size else order
+        pix = np.concatenate(pix_l)
+        win = _nearest_fragments(pix, np.concatenate(z_l), height * width)
         b1, b2 = np.concatenate(b1_l)[win], np.concatenate(b2_l)[win]
         tri_id[pix[win]] = np.concatenate(tri_l)[win]
         bary[pix[win]] = np.stack([1.0 - b1 - b2, b1, b2], axis=1)
     return tri_id.reshape(height, width), bary.reshape(height, width, 3)
+
+
+def _nearest_fragments(pix: np.ndarray, z: np.ndarray, n_pixels: int) -> np.ndarray:
+    """Indices into the (f,) fragments ``pix``/``z`` of the nearest one per pixel, the
+    lowest index among equal depths (fragments come in triangle order)."""
+    zbuf = np.full(n_pixels, np.inf)
+    np.minimum.at(zbuf, pix, z)  # unbuffered, so repeated pixels all count
+    tied = np.flatnonzero(z == zbuf[pix])
+    first = np.full(n_pixels, len(pix), dtype=np.int64)
+    np.minimum.at(first, pix[tied], tied)
+    return first[first < len(pix)]
 
 
 def _chunks(count: np.ndarray) -> list:
@@ -180,7 +189,8 @@ def _triangle_setup(xy, depth, tris, height, width) -> dict:
     count = np.where(ok, nx * ny, 0)
     return dict(ox=x[:, 0], oy=y[:, 0], e1x=e1x * inv, e1y=e1y * inv, e2x=e2x * inv, e2y=e2y * inv,
                 z0=z[:, 0], dz1=z[:, 1] - z[:, 0], dz2=z[:, 2] - z[:, 0],
-                x0=x0, y0=y0, nx=np.maximum(nx, 1), count=count)
+                x0=x0.astype(np.float64), y0=y0.astype(np.float64),
+                nx=np.maximum(nx, 1).astype(np.float64), count=count)
 
 
 def _fragments(t: dict, start: int, stop: int, width: int) -> tuple:
@@ -193,8 +203,9 @@ def _fragments(t: dict, start: int, stop: int, width: int) -> tuple:
     tri = np.repeat(np.arange(start, stop), count)
     off = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
     nx = t["nx"][tri]
-    px = t["x0"][tri] + off % nx
-    py = t["y0"][tri] + off // nx
+    row = np.floor((off + 0.5) / nx)  # float division: exact here and much faster than int64 divmod
+    px = t["x0"][tri] + (off - row * nx)
+    py = t["y0"][tri] + row
     fx = px + 0.5 - t["ox"][tri]
     fy = py + 0.5 - t["oy"][tri]
     b1 = fx * t["e2y"][tri] - fy * t["e2x"][tri]
@@ -202,7 +213,7 @@ def _fragments(t: dict, start: int, stop: int, width: int) -> tuple:
     inside = (b1 >= -_EPS) & (b2 >= -_EPS) & (b1 + b2 <= 1.0 + _EPS)
     tri, b1, b2 = tri[inside], b1[inside], b2[inside]
     z = t["z0"][tri] + b1 * t["dz1"][tri] + b2 * t["dz2"][tri]
-    return py[inside] * width + px[inside], z, tri, b1, b2
+    return (py[inside] * width + px[inside]).astype(np.int64), z, tri, b1, b2
 
 
 def shade(tri_id: np.ndarray, bary: np.ndarray, tris: np.ndarray, normals: np.ndarray,
@@ -328,7 +339,17 @@ def _render_panel(pts, tris, frame, xy, width, height, ss) -> np.ndarray:
     tri_id, bary = rasterise(xy, depth, tris, height * ss, width * ss)
     img = shade(tri_id, bary, tris, normals @ frame.T, face_normals @ frame.T)
     img[outline(tri_id, bary, tris, depth, ss)] *= OUTLINE_SHADE
-    return img.reshape(height, ss, width, ss, 3).mean(axis=(1, 3))
+    return _box_filter(img, ss)
+
+
+def _box_filter(img: np.ndarray, ss: int) -> np.ndarray:
+    """Average ``ss`` x ``ss`` blocks: (h*ss, w*ss, 3) -> (h, w, 3).  Summing strided
+    slices is several times faster than a mean over a 5-d reshape."""
+    acc = np.zeros_like(img[::ss, ::ss])
+    for dy in range(ss):
+        for dx in range(ss):
+            acc += img[dy::ss, dx::ss]
+    return acc / (ss * ss)
 
 
 def outline(tri_id: np.ndarray, bary: np.ndarray, tris: np.ndarray, depth: np.ndarray,
