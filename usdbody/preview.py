@@ -331,15 +331,22 @@ def _to_pixels(v: np.ndarray, centre_x: float, ground: float, ppm: float, col_w:
     return np.stack([u, w], axis=1) * ss
 
 
-def _render_panel(pts, tris, frame, xy, width, height, ss) -> np.ndarray:
-    """Shaded (height, width, 3) float panel of one body in one view, box-filtered from
-    an ``ss``x supersampled raster.  pts : (n, 3) world; xy : (n, 2) supersampled pixels."""
+def _render_panel(pts, tris, frame, xy, width, height, ss) -> tuple:
+    """Shade one body in one view, box-filtered from an ``ss``x supersampled raster.
+
+    pts : (n, 3) world; xy : (n, 2) supersampled panel pixels.  Only the body's
+    bounding box (plus a pixel) is rasterised.  Returns ((h, w, 3) float image,
+    top row, left column) of that box inside the (height, width) panel.
+    """
+    lo = np.clip(np.floor(xy.min(axis=0) / ss).astype(np.int64) - 1, 0, [width, height])
+    hi = np.clip(np.ceil(xy.max(axis=0) / ss).astype(np.int64) + 1, lo, [width, height])
+    (c0, r0), (c1, r1) = lo.tolist(), hi.tolist()
     normals, face_normals = vertex_normals(pts, tris)
     depth = -(pts @ frame[2])  # distance along the viewing direction
-    tri_id, bary = rasterise(xy, depth, tris, height * ss, width * ss)
+    tri_id, bary = rasterise(xy - lo * ss, depth, tris, (r1 - r0) * ss, (c1 - c0) * ss)
     img = shade(tri_id, bary, tris, normals @ frame.T, face_normals @ frame.T)
     img[outline(tri_id, bary, tris, depth, ss)] *= OUTLINE_SHADE
-    return _box_filter(img, ss)
+    return _box_filter(img, ss), r0, c0
 
 
 def _box_filter(img: np.ndarray, ss: int) -> np.ndarray:
@@ -451,11 +458,12 @@ def _draw_row(image, r, view, bodies, tris, lay, ss) -> None:
         w = int(lay["col_w"][b])
         args = (lay["centre"][b, r], lay["ground"][b], lay["ppm"], w, gr)
         xy = _to_pixels(body.points @ frame.T, *args, ss=ss)
-        panel = _render_panel(body.points, tris, frame, xy, w, gr, ss)
-        image[top:top + gr, left:left + w] = np.round(panel * 255).astype(np.uint8)
+        sub, r0, c0 = _render_panel(body.points, tris, frame, xy, w, gr, ss)
+        image[top + r0:top + r0 + sub.shape[0], left + c0:left + c0 + sub.shape[1]] = \
+            np.round(sub * 255).astype(np.uint8)
         if body.joints is not None:
             uv = _to_pixels(body.joints @ frame.T, *args)
-            draw_skeleton(image[top:top + gr + 2, left:left + w], uv, body.joint_parents)
+            draw_skeleton(image[top:top + gr + _LABEL_GAP, left:left + w], uv, body.joint_parents)
         draw_text(image, body.label, top + gr + 2 + _LABEL_GAP, left + w // 2, TEXT_COLOUR, _LABEL_SCALE)
         left += w
     title_scale = 2
