@@ -186,6 +186,7 @@ class MakeHumanSource:
         self._mesh: BaseMesh | None = None
         self._groups: dict | None = None
         self._targets: dict = {}
+        self._dense: dict = {}
         self._specs: dict = {}
         self._modifiers: dict | None = None
 
@@ -247,24 +248,9 @@ class MakeHumanSource:
             try:
                 for group in sorted(raw):
                     for cat in raw[group].get("categories", []):
-                        o = cat["opposites"]
-                        name = f"{group}/{cat['name']}"
-
-                        def rel(t):
-                            return (f"{group}/{t}.target.gz",) if t else ()
-
-                        if cat["has_left_and_right"]:
-                            sides = {"l": "left", "r": "right"}
-                            for s, side in sides.items():
-                                mods[f"{group}/{s}-{cat['name']}"] = (rel(o[f"positive-{side}"]), rel(o[f"negative-{side}"]))
-                            mods[name] = (
-                                rel(o["positive-left"]) + rel(o["positive-right"]),
-                                rel(o["negative-left"]) + rel(o["negative-right"]),
-                            )
-                        else:
-                            mods[name] = (rel(o["positive-unsided"]), rel(o["negative-unsided"]))
-            except (KeyError, TypeError, AttributeError) as e:
-                raise SourceError(f"{p}: group {group!r} lacks key {e} (expected categories with opposites)") from None
+                        _add_modifier(mods, group, cat)
+            except (KeyError, TypeError, AttributeError, ValueError) as e:
+                raise SourceError(f"{p}: group {group!r}: malformed category ({e!r}); expected name, targets, opposites") from None
             self._modifiers = dict(sorted(mods.items()))
         return self._modifiers
 
@@ -287,11 +273,32 @@ class MakeHumanSource:
                 pos, neg = mods[name]
                 weighted += [(r, v) for r in pos] if v > 0 else [(r, -v) for r in neg] if v < 0 else []
         for rel, w in weighted:
-            t = self.target(rel)
-            if t is not None:
-                # Indices are unique within a target file, so fancy-index += is exact.
+            t = self._dense_or_sparse(rel)
+            if t is None:
+                continue
+            if isinstance(t, np.ndarray):
+                pts += w * t
+            else:
                 pts[t[0]] += w * t[1]
         return pts * OBJ_TO_METRES
+
+    def _dense_or_sparse(self, rel: str):
+        """A target as a dense (n_vertices, 3) array when it moves most vertices (macro
+        targets move nearly all), else as (indices, offsets); None if missing."""
+        if rel not in self._dense:
+            t = self.target(rel)
+            if t is not None:
+                idx, off = t
+                if len(np.unique(idx)) != len(idx):
+                    dense = np.zeros_like(self.base_mesh().points_obj)
+                    np.add.at(dense, idx, off)
+                    t = dense
+                elif 2 * len(idx) > len(self.base_mesh().points_obj):
+                    dense = np.zeros_like(self.base_mesh().points_obj)
+                    dense[idx] = off
+                    t = dense
+            self._dense[rel] = t
+        return self._dense[rel]
 
     def rig_spec(self, name: str) -> RigSpec:
         if name not in self._specs:
@@ -321,6 +328,39 @@ class MakeHumanSource:
                 raise SourceError(f"{p}: key 'weights.{bone}': vertex ids must be non-negative integers and weights finite and >= 0")
             out[bone] = (a[:, 0].astype(np.int64), a[:, 1].copy())
         return out
+
+
+def _add_modifier(mods: dict, group: str, cat: Mapping):
+    """Enter one target.json category as ``group/name`` (and ``group/l-name``, ``group/r-name``)."""
+    name = cat["name"]
+
+    def rel(t):
+        return (f"{group}/{t}.target.gz",) if t else ()
+
+    if "opposites" in cat:
+        o = cat["opposites"]
+        side = {s: (rel(o[f"positive-{s}"]), rel(o[f"negative-{s}"])) for s in ("left", "right", "unsided")}
+    else:
+        # Categories without opposites: a single one-way target, or targets whose names
+        # end in the category's last two words (``<base>-<negative>-<positive>``).
+        targets = list(cat["targets"])
+        words = name.split("-")
+        neg_word, pos_word = (words[-2], words[-1]) if len(targets) > 1 and len(words) > 1 else ("", None)
+        side = {s: ((), ()) for s in ("left", "right", "unsided")}
+        for t in targets:
+            s = "left" if t.startswith("l-") else "right" if t.startswith("r-") else "unsided"
+            pos, neg = side[s]
+            if pos_word is None or t.endswith("-" + pos_word):
+                pos += rel(t)
+            elif t.endswith("-" + neg_word):
+                neg += rel(t)
+            side[s] = (pos, neg)
+    if cat["has_left_and_right"]:
+        mods[f"{group}/l-{name}"] = side["left"]
+        mods[f"{group}/r-{name}"] = side["right"]
+        mods[f"{group}/{name}"] = (side["left"][0] + side["right"][0], side["left"][1] + side["right"][1])
+    else:
+        mods[f"{group}/{name}"] = side["unsided"]
 
 
 def _parse_placement(raw, where: str, path: Path, groups: Mapping[str, np.ndarray]) -> dict:
@@ -580,3 +620,16 @@ def build_template(source: MakeHumanSource, rig: str = "game_engine", max_influe
     )
     report = ImportReport(rig, int(mesh.n_body), len(spec.bone_names), dropped, n_unweighted, tuple(warnings))
     return template, report
+
+
+_POPULATION = ("sample_population", "body_from_provenance", "draw_macros", "local_modifier_names")
+
+
+def __getattr__(name):
+    # The population generator lives in its own module (which imports this one); the
+    # names are reachable from here too, as the documented API promises.
+    if name in _POPULATION:
+        from . import makehuman_population
+
+        return getattr(makehuman_population, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -150,11 +150,12 @@ def read_target(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         ok = flat.size % 4 == 0
     except ValueError:
         ok = False
-    lines = None
     if ok:
         table = flat.reshape(-1, 4)
-        n_lines = sum(1 for ln in text.split("\n") if ln.strip())
-        ok = n_lines == len(table) and np.all(np.isfinite(table))
+        stripped = text.strip()
+        # Without blank lines, newlines count the rows; blank lines take the slow check below.
+        n_lines = stripped.count("\n") + 1 if stripped else 0
+        ok = n_lines == len(table) and bool(np.all(np.isfinite(table)))
     if not ok:
         lines = text.split("\n")
         for i, ln in enumerate(lines):
@@ -167,7 +168,7 @@ def read_target(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 raise SourceError(f"{path} line {i + 1}: non-numeric value in {ln.strip()!r}") from None
             if len(vals) != 4 or not np.all(np.isfinite(vals)):
                 raise SourceError(f"{path} line {i + 1}: expected 'index dx dy dz', found {ln.strip()!r}")
-        raise SourceError(f"{path}: malformed target data")
+        table = np.array(text.split(), dtype=np.float64).reshape(-1, 4)  # well formed, with blank lines
     idx = table[:, 0]
     if np.any(idx != np.round(idx)) or np.any(idx < 0):
         i = int(np.argmax((idx != np.round(idx)) | (idx < 0)))
