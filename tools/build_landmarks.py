@@ -26,7 +26,7 @@ N_BODY = 13380
 RIG = "game_engine"
 # Midline anchors on the HM08 body (the same vertex on every MakeHuman body and registered scan).
 NAVEL = [4115, 4120, 4121, 4116, 4111]  # the navel's midline rim and floor
-CROTCH = [4372]  # lowest front-midline vertex between the legs
+CROTCH = [4372, 4374, 4376, 4267]  # midline of the crotch, front to back (perineum)
 NIPPLES = [8454, 1782]  # left, right bust points (mirror pair)
 NECK_BASE = [815, 858]  # jugular notch (front), cervicale (back)
 NECK_TOP = [783, 5266]  # under the chin (front), base of the skull (back)
@@ -140,8 +140,9 @@ def main(root: str, out: str) -> None:
         g("chest", "Chest/bust girth: horizontal, at the level of the bust points (nipples); arms "
           "excluded.", "trunk_legs", NIPPLES, NIPPLES, seed=chest_band),
         g("thigh", "Left upper-thigh girth: the largest horizontal girth of the left thigh just "
-          "below the crotch (2-20 % of the way from the crotch to the knee).",
-          "trunk_legs", CROTCH, knee_band, (0.05, 0.2), 6, "max", seed=thigh_band),
+          "below the crotch, 10-25 % of the way from the crotch to the knee (above 10 % the plane "
+          "can still pass through the crotch of heavy bodies and take both legs).",
+          "trunk_legs", CROTCH, knee_band, (0.1, 0.25), 4, "max", seed=thigh_band),
         g("upper_arm", "Left upper-arm girth midway between the acromion and the olecranon, "
           "perpendicular to the upper arm's axis (centres of arm bands at 30 % and 80 % of the "
           "humerus).", "left_arm", acromion, olecranon, (0.5, 0.5), normal=(arm_top, arm_low),

@@ -320,9 +320,21 @@ def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
     With select_all the hull spans every loop of the section instead.
     """
     n_b, n_k = levels.shape
-    pa, pb = points[:, mesh.edge_a], points[:, mesh.edge_b]  # (B, E, 3)
-    ha = np.einsum("bec,bc->be", pa, normals)
-    hb = np.einsum("bec,bc->be", pb, normals)
+    if np.all(normals == UP):
+        h = points[:, :, 1]
+    else:
+        h = np.einsum("bvc,bc->bv", points, normals)  # (B, n_vertices)
+    ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
+    # Only edges spanning some body's range of levels can cross a plane; cutting just those
+    # keeps the (B, E, K) work proportional to the band being searched, not the region.
+    lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
+    cand = np.nonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))[0]
+    remap = np.full(mesh.edge_a.size, -1, np.int64)
+    remap[cand] = np.arange(cand.size)
+    corner_edge = remap[mesh.corner_edge]
+    corner_edge = corner_edge[corner_edge >= 0]  # still grouped by polygon, in polygon order
+    ha, hb = ha[:, cand], hb[:, cand]
+    pa, pb = points[:, mesh.edge_a[cand]], points[:, mesh.edge_b[cand]]  # (B, E, 3)
     above_a = ha[:, :, None] >= levels[:, None, :]
     cross = above_a != (hb[:, :, None] >= levels[:, None, :])  # (B, E, K)
     b_i, e_i, k_i = np.nonzero(cross)
@@ -341,8 +353,8 @@ def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
     else:
         # A closed polygon crosses a plane an even number of times, so consecutive crossing
         # corners of one polygon, in (body, level, corner) order, pair up into section segments.
-        cb, ck, cc = np.nonzero(cross[:, mesh.corner_edge, :].transpose(0, 2, 1))
-        nodes = node_of[cb, mesh.corner_edge[cc], ck]
+        cb, ck, cc = np.nonzero(cross[:, corner_edge, :].transpose(0, 2, 1))
+        nodes = node_of[cb, corner_edge[cc], ck]
         s0, s1 = nodes[0::2], nodes[1::2]
         n_nodes = b_i.size
         graph = coo_matrix((np.ones(s0.size, np.int8), (s0, s1)), shape=(n_nodes, n_nodes))
