@@ -210,3 +210,26 @@ class BodyVectors:
         object.__setattr__(self, "translations", _frozen(self.translations, np.float64))
         object.__setattr__(self, "scales", _frozen(self.scales, np.float64))
         object.__setattr__(self, "displacements", _frozen(self.displacements, np.float64))
+
+
+def topology_checksum(template: "Template") -> str:
+    """SHA-256 of what bodies in correspondence share: faces and joint hierarchy."""
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update(np.int64(template.n_vertices).tobytes())
+    h.update(np.ascontiguousarray(template.face_vertex_counts, dtype="<i4").tobytes())
+    h.update(np.ascontiguousarray(template.face_vertex_indices, dtype="<i4").tobytes())
+    h.update("\n".join(template.rig.joint_paths).encode())
+    return h.hexdigest()
+
+
+def template_checksum(template: "Template") -> str:
+    """SHA-256 of a template's topology, skeleton (bind transforms) and skin weights."""
+    import hashlib
+
+    h = hashlib.sha256(topology_checksum(template).encode())
+    h.update(np.ascontiguousarray(template.rig.bind_transforms, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(template.joint_indices, dtype="<i4").tobytes())
+    h.update(np.ascontiguousarray(np.float32(template.joint_weights), dtype="<f4").tobytes())
+    return h.hexdigest()

@@ -1,0 +1,62 @@
+"""``usdbody rig``: turn a body in correspondence into an animatable UsdSkel asset like the template."""
+
+from __future__ import annotations
+
+NAME = "rig"
+HELP = "rig a body in correspondence: fitted skeleton, its own rest shape, the template's skin weights"
+DESCRIPTION = """Auto-rig a body that shares the template's topology (a correspondence-set entry, a
+mesh prim, or an OBJ/PLY in template order): the body's own points in the dress pose, joints placed
+by the template's joint regressor (or the skinning fit) with the template's orientations and no
+scale, and the skin weights carried over (the rebinding of the paper's Appendix A).
+
+example:
+  usdbody rig sample_assets/examples_female.usdc --body female_007 \\
+      --template sample_assets/template.usda --out female_007.usda"""
+
+
+def add_arguments(p):
+    p.add_argument("body", metavar="BODY", help="correspondence set, USD asset, OBJ or PLY")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
+    g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
+    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
+    p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+
+
+def rig_loaded(template, loaded, name=None):
+    """A rigged Template for a LoadedBody, its provenance in ``info``."""
+    from ..bodyvector import rig_body
+    from ..types import topology_checksum
+    from ..usdio.examples import identifier
+
+    name = identifier(name or loaded.name)
+    rigged = rig_body(template, loaded.points, name=name)
+    info = {"sex": loaded.sex, "rig": dict(template.info).get("rig", ""), "source_body": loaded.name,
+            "template_topology": topology_checksum(template),
+            "joints": "regressor" if template.joint_regressor is not None else "skinning fit"}
+    return rigged.replace(info=info)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..errors import InputError
+    from ..skinning import skin_pose
+    from ..usdio import skel as skel_io
+    from ..usdio.bodies import load_bodies
+    from ..usdio.stage import check_output_path
+
+    out = check_output_path(args.out)
+    template = skel_io.read_template(args.template)
+    bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex)
+    if len(bodies) != 1:
+        raise InputError(f"{args.body}: holds {len(bodies)} bodies; pick one with --body NAME")
+    rigged = rig_loaded(template, bodies[0])
+    err = np.abs(skin_pose(rigged, rigged.rig.rest_transforms) - bodies[0].points).max()
+    skel_io.write_template(rigged, out)
+    moved = np.linalg.norm(rigged.rig.bind_positions - template.rig.bind_positions, axis=1)
+    print(f"{out}: {rigged.name} rigged ({rigged.n_joints} joints, joints by {rigged.info['joints']}); "
+          f"joints moved {moved.mean() * 1000:.1f} mm on average from the template's; "
+          f"rest-pose skinning error {err:.1e} m")
+    return 0
