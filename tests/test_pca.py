@@ -52,6 +52,8 @@ def test_round_trip_is_exact_at_full_size():
     for name in ("translations", "scales", "displacements"):
         np.testing.assert_allclose(getattr(back, name), getattr(bv, name), rtol=0, atol=1e-9)
     assert all(1 <= k <= 25 for k in pca.n_components_.values())
+    for comps in pca.components_.values():
+        np.testing.assert_allclose(comps @ comps.T, np.eye(len(comps)), atol=1e-12)
     assert "displacement_z" in pca.summary()
 
 

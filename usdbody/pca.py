@@ -9,10 +9,12 @@ at ``max_components``; the part of a body outside the kept components is
 returned by :meth:`GroupedPCA.transform` as its residual, so
 ``inverse_transform(*transform(bv))`` reproduces ``bv`` to round-off.
 
-Components come from the economy SVD of the centred (n_samples, n_features)
-data matrix, which costs O(n² f) and is cheap for a few hundred examples even
-with 13 380 displacement features.  Signs are deterministic: each component's
-entry of largest magnitude (the first such, in ties) is positive.
+Components come from an economy decomposition of the centred (n_samples,
+n_features) data matrix (its SVD, or for wide groups the eigen-decomposition of
+the n x n Gram matrix), which costs O(n² f) and is cheap for a few hundred
+examples even with 13 380 displacement features.  Directions with a singular
+value below 1e-6 of the largest are never kept.  Signs are deterministic: each
+component's entry of largest magnitude (the first such, in ties) is positive.
 
 Coefficients of all groups are stacked into one vector per body (the
 regression's responses) named ``"<group>:<index>"``, index 0-based, e.g.
@@ -24,6 +26,7 @@ from __future__ import annotations
 from typing import Mapping, NamedTuple
 
 import numpy as np
+import scipy.linalg
 
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
 from .types import BodyVectors
@@ -135,18 +138,49 @@ def _orient(components: np.ndarray) -> np.ndarray:
     return components * signs[:, None]
 
 
-def _n_keep(ratio: np.ndarray, singular: np.ndarray, variance: float, cap: int | None) -> int:
+# Directions whose singular value is below this fraction of the largest (variance
+# ratio < 1e-12) are treated as null: the Gram route below cannot resolve them,
+# and the residual keeps them anyway.
+_NULL = 1e-6
+
+
+def _principal_axes(scaled: np.ndarray) -> tuple:
+    """Singular values and orthonormal right singular vectors of the centred data.
+
+    scaled : (n, f) -> (singular (r,) decreasing, axes (r, f)), r the numerical rank.
+    For f > n it eigen-decomposes the n x n Gram matrix ``X Xᵀ`` (one matrix
+    product and a 60 x 60 eigh) instead of LAPACK's SVD of the wide matrix,
+    which is 10x slower and much worse still when BLAS threads compete.  The
+    eigenvalues carry an absolute error of about ε·s₁², so relative accuracy of
+    a component's variance is ε·(s₁/s)²; a Cholesky QR pass makes the axes
+    orthonormal to round-off.
+    """
+    n, f = scaled.shape
+    if f <= n:
+        _, singular, axes = np.linalg.svd(scaled, full_matrices=False)
+    else:
+        evals, evecs = np.linalg.eigh(scaled @ scaled.T)
+        singular = np.sqrt(np.clip(evals[::-1], 0.0, None))
+        evecs = evecs[:, ::-1]
+    if singular.size == 0 or singular[0] == 0.0:
+        return singular[:0], np.zeros((0, f))
+    rank = int(np.sum(singular > _NULL * singular[0]))
+    singular = singular[:rank]
+    if f <= n:
+        return singular, axes[:rank]
+    axes = (evecs[:, :rank].T @ scaled) / singular[:, None]
+    chol = np.linalg.cholesky(axes @ axes.T)
+    return singular, scipy.linalg.solve_triangular(chol, axes, lower=True)
+
+
+def _n_keep(ratio: np.ndarray, variance: float, cap: int | None) -> int:
     """Smallest k whose cumulative explained-variance ratio reaches ``variance``, capped.
 
-    ratio, singular : (r,) in decreasing order.  Null directions (round-off
-    singular values) are never kept, so a group with no variance keeps 0.
+    ratio : (r,) decreasing ratios of the non-null directions.
     """
-    if singular.size == 0 or singular[0] == 0.0:
-        return 0
-    rank = int(np.sum(singular > singular[0] * max(singular.shape[0], 1) * 1e-12))
     # The tolerance lets variance=1.0 stop at the last real component.
     k = int(np.searchsorted(np.cumsum(ratio), variance - 1e-12) + 1)
-    return min(k, rank, cap if cap is not None else rank)
+    return min(k, ratio.size, cap if cap is not None else ratio.size)
 
 
 class GroupedPCA:
@@ -233,16 +267,16 @@ class GroupedPCA:
         n = x.shape[0]
         mean = w @ x / n
         scaled = np.sqrt(w)[:, None] * (x - mean)
-        # Economy SVD of the (n, f) data matrix: n² f work, no f x f covariance.
-        # LAPACK is 2-3x faster on the tall (f, n) orientation than the wide one.
-        u, singular, _ = np.linalg.svd(scaled.T, full_matrices=False)
-        vt = u.T
+        # Economy decomposition of the (n, f) data matrix: n² f work, no f x f covariance.
+        singular, axes = _principal_axes(scaled)
         var = singular**2 / (n - 1)
-        total = float(var.sum())
-        ratio = var / total if total > 0 else np.zeros_like(var)
-        k = _n_keep(ratio, singular, variance, cap)
+        # The total comes from the data, not the spectrum, so dropped null
+        # directions still count in the denominator.
+        total = float(np.sum(scaled**2) / (n - 1))
+        ratio = var / total if total > 0 else var
+        k = _n_keep(ratio, variance, cap)
         self.means_[name] = mean
-        self.components_[name] = _orient(vt[:k])
+        self.components_[name] = _orient(axes[:k])
         self.explained_variance_[name] = var[:k]
         self.explained_variance_ratio_[name] = ratio[:k]
         self.n_components_[name] = k
