@@ -71,12 +71,14 @@ def main() -> None:
     n_tri = int((counts - 2).sum())
     print(f"mesh: {source}: {len(pts)} vertices, {n_tri} triangles; {len(bodies)} bodies x 2 views")
     for ss in (1, 2):
-        best = np.inf
+        wall, cpu = np.inf, np.inf
         for _ in range(3):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             img = render_views(bodies, counts, idx, supersample=ss)
-            best = min(best, time.perf_counter() - t0)
-        print(f"render_views supersample={ss}: {best:.3f} s (best of 3), image {img.shape[1]}x{img.shape[0]}")
+            wall = min(wall, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+        print(f"render_views supersample={ss}: {wall:.3f} s wall, {cpu:.3f} s CPU (best of 3), "
+              f"image {img.shape[1]}x{img.shape[0]}")
     t0 = time.perf_counter()
     out = sys.argv[1] if len(sys.argv) > 1 else "/tmp/bench_preview.png"
     write_png(out, img)

@@ -172,7 +172,8 @@ def _chunks(count: np.ndarray) -> list:
 
 def _triangle_setup(xy, depth, tris, height, width) -> dict:
     """Per-triangle rasterisation constants, each (t,): origin, edge vectors / area,
-    depth deltas, clipped pixel bounding box and its candidate-pixel count."""
+    depth deltas, clipped pixel bounding box (x0, x1, y0, ny rows, 0 if degenerate)
+    and ``count``, the bounding box's pixel count (an upper bound on fragments)."""
     x, y = xy[:, 0][tris], xy[:, 1][tris]
     z = depth[tris]
     e1x, e1y = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0]
@@ -180,17 +181,40 @@ def _triangle_setup(xy, depth, tris, height, width) -> dict:
     area2 = e1x * e2y - e2x * e1y
     ok = np.abs(area2) > 1e-12
     inv = np.divide(1.0, area2, out=np.zeros_like(area2), where=ok)
-    x0 = np.clip(np.ceil(x.min(axis=1) - 0.5), 0, width).astype(np.int64)
-    x1 = np.clip(np.floor(x.max(axis=1) - 0.5), -1, width - 1).astype(np.int64)
-    y0 = np.clip(np.ceil(y.min(axis=1) - 0.5), 0, height).astype(np.int64)
-    y1 = np.clip(np.floor(y.max(axis=1) - 0.5), -1, height - 1).astype(np.int64)
+    x0 = np.clip(np.ceil(x.min(axis=1) - 0.5), 0, width)
+    x1 = np.clip(np.floor(x.max(axis=1) - 0.5), -1, width - 1)
+    y0 = np.clip(np.ceil(y.min(axis=1) - 0.5), 0, height)
+    y1 = np.clip(np.floor(y.max(axis=1) - 0.5), -1, height - 1)
     nx = np.maximum(x1 - x0 + 1, 0)
-    ny = np.maximum(y1 - y0 + 1, 0)
-    count = np.where(ok, nx * ny, 0)
+    ny = np.where(ok & (nx > 0), np.maximum(y1 - y0 + 1, 0), 0).astype(np.int64)
     return dict(ox=x[:, 0], oy=y[:, 0], e1x=e1x * inv, e1y=e1y * inv, e2x=e2x * inv, e2y=e2y * inv,
                 z0=z[:, 0], dz1=z[:, 1] - z[:, 0], dz2=z[:, 2] - z[:, 0],
-                x0=x0.astype(np.float64), y0=y0.astype(np.float64),
-                nx=np.maximum(nx, 1).astype(np.float64), count=count)
+                x0=x0, x1=x1, y0=y0, ny=ny, count=(nx * ny).astype(np.int64))
+
+
+def _row_spans(t: dict, start: int, stop: int) -> tuple:
+    """Scanline spans of triangles start..stop-1: for every (triangle, pixel row) of
+    their bounding boxes, the columns whose centres can lie inside (slightly widened,
+    the exact test follows).  Returns (r,) arrays: triangle, row, first column, width.
+    """
+    ny = t["ny"][start:stop]
+    tri = np.repeat(np.arange(start, stop), ny)
+    row = t["y0"][tri] + (np.arange(len(tri)) - np.repeat(np.cumsum(ny) - ny, ny))
+    dy = row + 0.5 - t["oy"][tri]
+    # Along the row each barycentric is linear in u = X - ox: b = a * u + c >= 0.
+    a1, a2 = t["e2y"][tri], -t["e1y"][tri]
+    c1, c2 = -dy * t["e2x"][tri], dy * t["e1x"][tri]
+    lo = np.full(len(tri), -np.inf)
+    hi = np.full(len(tri), np.inf)
+    for a, c in ((a1, c1), (a2, c2), (-a1 - a2, 1.0 - c1 - c2)):
+        bound = np.divide(-_EPS - c, a, out=np.zeros_like(a), where=a != 0)
+        lo = np.where(a > 0, np.maximum(lo, bound), lo)
+        hi = np.where(a < 0, np.minimum(hi, bound), hi)
+        hi = np.where((a == 0) & (c < -_EPS), -np.inf, hi)
+    ox = t["ox"][tri]
+    first = np.maximum(np.ceil(np.maximum(ox + lo, -1.0) - 0.5 - 1e-6), t["x0"][tri])
+    last = np.minimum(np.floor(np.minimum(ox + hi, 1e9) - 0.5 + 1e-6), t["x1"][tri])
+    return tri, row, first, np.maximum(last - first + 1, 0).astype(np.int64)
 
 
 def _fragments(t: dict, start: int, stop: int, width: int) -> tuple:
@@ -198,14 +222,10 @@ def _fragments(t: dict, start: int, stop: int, width: int) -> tuple:
 
     Returns five (f,) arrays: flat pixel index, depth, triangle index, b1, b2.
     """
-    count = t["count"][start:stop]
-    total = int(count.sum())
-    tri = np.repeat(np.arange(start, stop), count)
-    off = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-    nx = t["nx"][tri]
-    row = np.floor((off + 0.5) / nx)  # float division: exact here and much faster than int64 divmod
-    px = t["x0"][tri] + (off - row * nx)
-    py = t["y0"][tri] + row
+    tri_r, row, first, n = _row_spans(t, start, stop)
+    tri = np.repeat(tri_r, n)
+    px = np.repeat(first, n) + (np.arange(len(tri)) - np.repeat(np.cumsum(n) - n, n))
+    py = np.repeat(row, n)
     fx = px + 0.5 - t["ox"][tri]
     fy = py + 0.5 - t["oy"][tri]
     b1 = fx * t["e2y"][tri] - fy * t["e2x"][tri]
@@ -226,17 +246,20 @@ def shade(tri_id: np.ndarray, bary: np.ndarray, tris: np.ndarray, normals: np.nd
     lit from their back side, so inside-out meshes still read.
     """
     out = np.broadcast_to(BACKGROUND, tri_id.shape + (3,)).copy()
-    hit = tri_id >= 0
-    t = tri_id[hit]
-    b = bary[hit]
+    hit = np.flatnonzero(tri_id.ravel() >= 0)
+    t = tri_id.ravel()[hit]
+    b = bary.reshape(-1, 3)[hit]
     n = np.einsum("fk,fkc->fc", b, normals[tris[t]])
     n = _unit(n * np.where(face_normals[t, 2:3] < 0, -1.0, 1.0))
     light = np.full(len(t), AMBIENT)
     for direction, strength in LIGHTS:
         light += strength * np.clip(n @ (direction / np.linalg.norm(direction)), 0.0, None)
     light += RIM * (1.0 - np.clip(n[:, 2], 0.0, 1.0)) ** 3
-    linear = np.clip(ALBEDO * light[:, None], 0.0, 1.0)
-    out[hit] = linear ** (1.0 / 2.2)  # gamma-encode: lit values are linear
+    # Gamma-encode the linear albedo * light; the power of a product splits, so
+    # only the scalar light needs a per-pixel power.
+    gamma = 1.0 / 2.2
+    encoded = np.minimum(ALBEDO ** gamma * (light ** gamma)[:, None], 1.0)
+    out.reshape(-1, 3)[hit] = encoded
     return out
 
 
