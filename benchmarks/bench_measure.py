@@ -1,0 +1,65 @@
+"""Times usdbody.anthropometry.measure on 60 MakeHuman bodies (target: at most 2 s). Plain script.
+
+Bodies: 30 women and 30 men with random macro sliders (weight and muscle 0..1, adult ages,
+heights 0.2..0.8), built from ``$USDBODY_MAKEHUMAN`` or /work/shared/makehuman.
+Run: python benchmarks/bench_measure.py [--bodies 60] [--repeat 3] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from usdbody.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
+from usdbody.makehuman import MakeHumanSource, Macros
+
+
+def population(source: MakeHumanSource, n: int, seed: int):
+    """n bodies alternating female/male: points (n, n_body, 3), sexes (n,) tuple."""
+    rng = np.random.default_rng(seed)
+    n_body = source.base_mesh().n_body
+    pts, sexes = [], []
+    for i in range(n):
+        g = float(i % 2)
+        m = Macros(gender=g, age=rng.uniform(0.5, 0.8), muscle=rng.uniform(0, 1), weight=rng.uniform(0, 1),
+                   height=rng.uniform(0.2, 0.8), proportions=rng.uniform(0, 1))
+        pts.append(source.body_points(m)[:n_body])
+        sexes.append("male" if g else "female")
+    return np.array(pts), tuple(sexes)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bodies", type=int, default=60)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    src = MakeHumanSource(os.environ.get("USDBODY_MAKEHUMAN", "/work/shared/makehuman"))
+    mesh = src.base_mesh()
+    t0 = time.perf_counter()
+    pts, sexes = population(src, args.bodies, args.seed)
+    print(f"generated {len(pts)} bodies in {time.perf_counter() - t0:.2f} s (not part of the timing)")
+    lm = load_landmarks()
+    t0 = time.perf_counter()
+    m = measure(pts, mesh.face_vertex_counts, mesh.face_vertex_indices, sexes, lm)
+    print(f"measure, first call (builds region edge tables): {time.perf_counter() - t0:.3f} s")
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        m = measure(pts, mesh.face_vertex_counts, mesh.face_vertex_indices, sexes, lm)
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    print(f"measure, {len(pts)} bodies x {len(lm.girths)} girths: best {best:.3f} s, "
+          f"median {np.median(times):.3f} s over {args.repeat} runs "
+          f"({'within' if best <= 2.0 else 'OVER'} the 2 s target)")
+    fem = np.array(sexes) == "female"
+    for f in MEASUREMENT_FIELDS:
+        c = m.column(f)
+        print(f"  {f:16s} women {c[fem].min():7.2f}..{c[fem].max():7.2f}   men {c[~fem].min():7.2f}..{c[~fem].max():7.2f}")
+
+
+if __name__ == "__main__":
+    main()
