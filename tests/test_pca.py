@@ -209,6 +209,12 @@ def test_bad_parameters_and_inputs(bodies, fitted):
         GroupedPCA(variance=0.0).fit(bodies)
     with pytest.raises(ParameterError, match="max_components"):
         GroupedPCA(max_components=0).fit(bodies)
+    with pytest.raises(ParameterError, match="max_components"):
+        GroupedPCA(max_components=2.5).fit(bodies)
+    with pytest.raises(ParameterError, match="variance"):
+        GroupedPCA(variance="lots").fit(bodies)
+    with pytest.raises(ParameterError, match="one leading shape"):
+        GroupedPCA().fit(BodyVectors(bodies.translations[:10], bodies.scales, bodies.displacements))
     with pytest.raises(ParameterError, match="sample_weight"):
         GroupedPCA().fit(bodies, sample_weight=-np.ones(60))
     with pytest.raises(ParameterError, match="at least 2 bodies"):

@@ -129,6 +129,15 @@ def unflatten(arrays: Mapping[str, np.ndarray], groups, counts: Mapping[str, int
     return BodyVectors(**parts)
 
 
+def _lead_shape(bv: BodyVectors) -> tuple:
+    """The leading (batch) shape shared by the three parts of bv, or ParameterError."""
+    parts = {c: getattr(bv, c).shape for c in COMPONENTS}
+    leads = {shape[:-2] for shape in parts.values()}
+    if any(len(shape) < 2 or shape[-1] != 3 for shape in parts.values()) or len(leads) != 1:
+        raise ParameterError(f"body vectors must be (..., count, 3) with one leading shape, got {parts}")
+    return leads.pop()
+
+
 def _orient(components: np.ndarray) -> np.ndarray:
     """Flip rows so each one's largest-|value| entry (first on ties) is positive; (k, f) -> (k, f)."""
     if components.shape[0] == 0:
@@ -212,11 +221,14 @@ class GroupedPCA:
     def _check_params(self) -> tuple:
         """Validated (groups, variance, max_components)."""
         groups = check_groups(self.groups)
-        variance = float(self.variance)
+        try:
+            variance = float(self.variance)
+        except (TypeError, ValueError):
+            variance = float("nan")
         if not 0.0 < variance <= 1.0:
             raise ParameterError(f"PCA variance={variance:g} must be in (0, 1], e.g. 0.99")
         cap = self.max_components
-        if cap is not None and (int(cap) != cap or cap < 1):
+        if cap is not None and (not isinstance(cap, (int, np.integer)) or cap < 1):
             raise ParameterError(f"PCA max_components={cap!r} must be an integer >= 1 or None")
         return groups, variance, None if cap is None else int(cap)
 
@@ -227,13 +239,14 @@ class GroupedPCA:
         and covariances (normalised to mean weight 1, divisor n − 1).
         """
         groups, variance, cap = self._check_params()
-        arrays = flatten(bv, groups)
-        n = bv.displacements.shape[0] if bv.displacements.ndim == 3 else 0
-        if bv.displacements.ndim != 3 or n < 2:
+        lead = _lead_shape(bv)
+        if len(lead) != 1 or lead[0] < 2:
             raise ParameterError(
-                f"PCA needs body vectors of at least 2 bodies (n_bodies, ..., 3), got "
+                f"PCA needs body vectors of at least 2 bodies, (n_bodies, count, 3), got "
                 f"displacements of shape {bv.displacements.shape}"
             )
+        n = lead[0]
+        arrays = flatten(bv, groups)
         if any(not np.all(np.isfinite(a)) for a in arrays.values()):
             raise ParameterError("PCA body vectors contain non-finite values")
         w = self._sample_weight(sample_weight, n)
@@ -289,6 +302,7 @@ class GroupedPCA:
 
     def _check_body_vectors(self, bv: BodyVectors) -> None:
         """Raise if bv's joint or vertex count differs from the fitted one."""
+        _lead_shape(bv)
         if bv.displacements.shape[-2] != self.counts_["displacements"]:
             raise TopologyError(
                 f"body vectors have {bv.displacements.shape[-2]} vertices, the PCA was fitted "
