@@ -65,13 +65,12 @@ def usd_skinned_points(stage: Usd.Stage, mesh_path, time=Usd.TimeCode.Default())
         weights = skel_query.GetAnimQuery().ComputeBlendShapeWeights(time) if skel_query.GetAnimQuery() else None
         if weights is not None and len(weights):
             mapper = q.GetBlendShapeMapper()
-            sub_weights = Vt.FloatArray(bsq.GetNumBlendShapes())
-            if mapper is not None:
-                mapper.Remap(weights, sub_weights)
-            else:
-                sub_weights = weights
-            sw, si = bsq.ComputeSubShapeWeights(sub_weights)
-            bsq.ComputeDeformedPoints(sw, si, bsq.ComputeBlendShapePointIndices(), bsq.ComputeSubShapePointOffsets(), points)
+            # The Python binding returns the remapped array instead of filling an argument.
+            sub_weights = mapper.Remap(weights) if mapper is not None and not mapper.IsIdentity() else weights
+            sw, bi, si = bsq.ComputeSubShapeWeights(sub_weights)
+            if not bsq.ComputeDeformedPoints(sw, bi, si, bsq.ComputeBlendShapePointIndices(),
+                                             bsq.ComputeSubShapePointOffsets(), points):
+                raise UsdFormatError(f"{mesh_path}: UsdSkel could not apply the blend shapes at time {time}")
     if not q.ComputeSkinnedPoints(xforms, points, time):
         raise UsdFormatError(f"{mesh_path}: UsdSkel could not skin the mesh at time {time}")
     return np.array(points, dtype=np.float64)

@@ -1,0 +1,188 @@
+"""Variant assets: one person, several body shapes, each a self-contained variant of one SkelRoot.
+
+Prim tree::
+
+    /<Person>                  SkelRoot (defaultPrim, kind component), BodyShapeAPI,
+                               variantSet bodyShape = {original, <name>, ...} (default original)
+        /Skeleton              Skeleton: joints (shared); bind/rest transforms (per variant);
+                               skel:animationSource -> Sliders (or an animation from `animate`)
+            /Sliders           SkelAnimation: blendShapes, blendShapeWeights = 0 (no joint channels)
+        /Body                  Mesh: topology, UVs (shared); points, extent, joint influences,
+                               geomBindTransform (per variant); skel:blendShapes -> BlendShapes/*
+            /BlendShapes/<p>   BlendShape: rest-shape change per unit of parameter p
+
+Everything a body shape changes is authored inside its variant, because any opinion outside a
+variant would override the variant's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from ..errors import ParameterError
+from ..types import Template
+from . import skel as skel_io
+from . import stage as stage_io
+from ._plugin import require_schema
+
+VARIANT_SET = "bodyShape"
+SLIDERS = "Sliders"
+UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
+
+
+def unit_of(param: str) -> str:
+    return "cm" if param.endswith("_cm") else UNITS.get(param, "")
+
+
+@dataclass(frozen=True, eq=False)
+class ShapeVariant:
+    """One body shape: its rigged template and the parameters behind it.
+
+    values are parallel to ``parameter_names``: target (asked for), source (of the input body),
+    measured (on the result).
+    """
+
+    name: str
+    shape: Template
+    parameter_names: tuple = ()
+    target: tuple = ()
+    source: tuple = ()
+    measured: tuple = ()
+    extra: dict = field(default_factory=dict)
+
+
+def check_variant_name(name: str) -> str:
+    if not stage_io.valid_identifier(name):
+        raise ParameterError(f"variant name {name!r} is not a valid USD identifier (letters, digits, _; "
+                             f"not starting with a digit)")
+    return name
+
+
+def _doubles(values) -> Vt.DoubleArray:
+    return Vt.DoubleArray.FromNumpy(np.asarray(values, dtype=np.float64).reshape(-1))
+
+
+def author_shape_opinions(root: Usd.Prim, variant: ShapeVariant) -> None:
+    """Everything that differs between body shapes, at the current edit target."""
+    stage = root.GetStage()
+    shape = variant.shape
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath(root.GetPath().AppendChild(skel_io.SKELETON_NAME)))
+    skel_io.author_skeleton_pose(skel, shape.rig)
+    mesh_prim = stage.GetPrimAtPath(root.GetPath().AppendChild(skel_io.MESH_NAME))
+    mesh = UsdGeom.Mesh(mesh_prim)
+    pts = np.ascontiguousarray(shape.points, dtype=np.float32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
+    ext = Vt.Vec3fArray.FromNumpy(np.stack([pts.min(0), pts.max(0)]))
+    mesh.CreateExtentAttr(ext)
+    UsdGeom.Boundable(root).CreateExtentAttr(ext)
+    binding = UsdSkel.BindingAPI(mesh_prim)  # applied outside the variants
+    k = int(shape.joint_indices.shape[1])
+    binding.CreateJointIndicesPrimvar(False, k).Set(
+        Vt.IntArray.FromNumpy(np.ascontiguousarray(shape.joint_indices, dtype=np.int32).ravel()))
+    binding.CreateJointWeightsPrimvar(False, k).Set(
+        Vt.FloatArray.FromNumpy(np.ascontiguousarray(shape.joint_weights, dtype=np.float32).ravel()))
+    from pxr import Gf
+
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(*np.asarray(shape.geom_bind_transform).ravel().tolist()))
+    if variant.parameter_names:
+        root.CreateAttribute("usdBody:targetValues", Sdf.ValueTypeNames.DoubleArray,
+                             variability=Sdf.VariabilityUniform).Set(_doubles(variant.target))
+        root.CreateAttribute("usdBody:sourceValues", Sdf.ValueTypeNames.DoubleArray,
+                             variability=Sdf.VariabilityUniform).Set(_doubles(variant.source))
+        root.CreateAttribute("usdBody:measuredValues", Sdf.ValueTypeNames.DoubleArray,
+                             variability=Sdf.VariabilityUniform).Set(_doubles(variant.measured))
+    if variant.extra:
+        root.SetCustomDataByKey("usdbody:variant", skel_io._plain(variant.extra))
+
+
+def author_blend_shapes(stage: Usd.Stage, root: Usd.Prim, blend_shapes: dict) -> None:
+    """BlendShapes on the mesh plus a joint-less SkelAnimation holding their weights at 0."""
+    names = sorted(blend_shapes)
+    mesh_path = root.GetPath().AppendChild(skel_io.MESH_NAME)
+    targets = []
+    for name in names:
+        bs = UsdSkel.BlendShape.Define(stage, mesh_path.AppendChild("BlendShapes").AppendChild(name))
+        bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(blend_shapes[name], dtype=np.float32)))
+        targets.append(bs.GetPath())
+    binding = UsdSkel.BindingAPI(stage.GetPrimAtPath(mesh_path))
+    binding.CreateBlendShapesAttr(Vt.TokenArray(names))
+    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    skel_path = root.GetPath().AppendChild(skel_io.SKELETON_NAME)
+    anim = UsdSkel.Animation.Define(stage, skel_path.AppendChild(SLIDERS))
+    anim.CreateBlendShapesAttr(Vt.TokenArray(names))
+    anim.CreateBlendShapeWeightsAttr(Vt.FloatArray(len(names)))
+    UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_path)).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+
+
+def build_variant_stage(base: Template, variants, *, default: str | None = None, variant_set: str = VARIANT_SET,
+                        blend_shapes: dict | None = None, model_asset: str | None = None,
+                        info: dict | None = None) -> Usd.Stage:
+    """An in-memory stage of the variant asset (see the module docstring)."""
+    require_schema()
+    names = [check_variant_name(v.name) for v in variants]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ParameterError(f"variant names repeat: {', '.join(dup)}")
+    check_variant_name(variant_set)
+    stage = stage_io.new_stage()
+    name = base.name
+    root = UsdSkel.Root.Define(stage, f"/{name}")
+    prim = root.GetPrim()
+    Usd.ModelAPI(prim).SetKind(Kind.Tokens.component)
+    stage.SetDefaultPrim(prim)
+    prim.SetCustomDataByKey("usdbody", skel_io._plain(dict(info if info is not None else base.info)))
+    prim.ApplyAPI("BodyShapeAPI")
+    params = next((v.parameter_names for v in variants if v.parameter_names), ())
+    if params:
+        prim.CreateAttribute("usdBody:parameterNames", Sdf.ValueTypeNames.TokenArray,
+                             variability=Sdf.VariabilityUniform).Set(Vt.TokenArray(list(params)))
+        prim.CreateAttribute("usdBody:parameterUnits", Sdf.ValueTypeNames.StringArray,
+                             variability=Sdf.VariabilityUniform).Set(Vt.StringArray([unit_of(p) for p in params]))
+    if model_asset:
+        prim.CreateAttribute("usdBody:model", Sdf.ValueTypeNames.Asset,
+                             variability=Sdf.VariabilityUniform).Set(Sdf.AssetPath(model_asset))
+    skel = UsdSkel.Skeleton.Define(stage, root.GetPath().AppendChild(skel_io.SKELETON_NAME))
+    skel_io.author_skeleton_static(skel, base.rig)
+    mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild(skel_io.MESH_NAME))
+    skel_io.author_mesh_static(mesh, base)
+    UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
+    if blend_shapes:
+        author_blend_shapes(stage, prim, blend_shapes)
+    vset = prim.GetVariantSets().AddVariantSet(variant_set)
+    for v in variants:
+        vset.AddVariant(v.name)
+        vset.SetVariantSelection(v.name)
+        with vset.GetVariantEditContext():
+            author_shape_opinions(prim, v)
+    vset.SetVariantSelection(default or variants[0].name)
+    return stage
+
+
+def write_variant_asset(path, base: Template, variants, **kwargs):
+    """Write the variant asset atomically; see :func:`build_variant_stage`."""
+    path = stage_io.check_output_path(path)
+    return stage_io.save_stage(build_variant_stage(base, variants, **kwargs), path)
+
+
+def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_SET):
+    """Flatten one variant into a plain rigged asset (for tools without variant support)."""
+    from .bodies import variant_names
+
+    out_path = stage_io.check_output_path(out_path)
+    stage = stage_io.open_stage(src_path)
+    root = skel_io.find_skel_root(stage)
+    names = variant_names(stage, root, variant_set)
+    if variant not in names:
+        raise ParameterError(f"{src_path}: no variant {variant!r} in {variant_set!r} (variants: {', '.join(names) or 'none'})")
+    root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
+    flat = stage.Flatten()
+    prim_spec = flat.GetPrimAtPath(root.GetPath())
+    if variant_set in prim_spec.variantSets:
+        del prim_spec.variantSets[variant_set]
+    prim_spec.variantSelections.clear() if hasattr(prim_spec.variantSelections, "clear") else None
+    if variant_set in list(prim_spec.variantSetNameList.prependedItems):
+        prim_spec.variantSetNameList.prependedItems.remove(variant_set)
+    return stage_io.save_layer(flat, out_path)
