@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 
 import numpy as np
 import pytest
@@ -317,7 +316,8 @@ def test_errors_for_bad_topology_views_scale_and_images(tmp_path):
     pts, counts, idx = box([0, 0, 0], [1, 1, 1])
     body = [PreviewBody("b", pts)]
     for kwargs in (dict(views=("top",)), dict(views=()), dict(pixels_per_metre=-1.0),
-                   dict(height_px=0), dict(supersample=0), dict(pixels_per_metre=1e6)):
+                   dict(height_px=0), dict(height_px=2.5), dict(pixels_per_metre="big"),
+                   dict(pixels_per_metre=float("nan")), dict(supersample=0), dict(pixels_per_metre=1e6)):
         with pytest.raises(ParameterError) as e:
             render_views(body, counts, idx, **kwargs)
         _one_line(e)

@@ -74,7 +74,8 @@ class PreviewBody:
             if self.joint_parents is not None:
                 object.__setattr__(self, "joint_parents", np.asarray(self.joint_parents, dtype=np.int64))
         except (TypeError, ValueError) as exc:
-            raise ParameterError(f"body {self.label!r}: points or joints are not numeric arrays ({exc})") from None
+            raise ParameterError(f"body {self.label!r}: points or joints are not "
+                                 f"numeric arrays ({exc})") from None
 
 
 def triangulate(face_vertex_counts, face_vertex_indices, n_vertices: int) -> np.ndarray:
@@ -270,13 +271,22 @@ def _check_inputs(bodies, views, pixels_per_metre, height_px) -> None:
     bad = [v for v in views if v not in VIEWS]
     if not views or bad or len(set(views)) != len(views):
         raise ParameterError(f"views must be distinct names from {sorted(VIEWS)}, got {list(views)}")
-    if height_px is None and not (math.isfinite(pixels_per_metre) and pixels_per_metre > 0):
-        raise ParameterError(f"pixels_per_metre must be a positive number, got {pixels_per_metre}")
-    if height_px is not None and not (int(height_px) == height_px and height_px >= 1):
-        raise ParameterError(f"height_px must be a positive integer, got {height_px}")
+    if height_px is None and not _positive(pixels_per_metre, integer=False):
+        raise ParameterError(f"pixels_per_metre must be a positive number, got {pixels_per_metre!r}")
+    if height_px is not None and not _positive(height_px, integer=True):
+        raise ParameterError(f"height_px must be a positive integer, got {height_px!r}")
     n = bodies[0].points.shape[0] if bodies[0].points.ndim == 2 else -1
     for body in bodies:
         _check_body(body, n)
+
+
+def _positive(value, integer: bool) -> bool:
+    """Whether ``value`` is a finite number > 0 (and whole, if ``integer``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return False
+    return math.isfinite(v) and v > 0 and (not integer or v == int(v))
 
 
 def _check_body(body: PreviewBody, n_vertices: int) -> None:
@@ -457,7 +467,7 @@ def render_views(bodies: Sequence[PreviewBody], face_vertex_counts, face_vertex_
     bodies = list(bodies)
     views = tuple(views)
     _check_inputs(bodies, views, pixels_per_metre, height_px)
-    if int(supersample) != supersample or supersample < 1:
+    if not _positive(supersample, integer=True):
         raise ParameterError(f"supersample must be a positive integer, got {supersample}")
     ss = int(supersample)
     tris = triangulate(face_vertex_counts, face_vertex_indices, bodies[0].points.shape[0])
