@@ -199,3 +199,34 @@ def test_summary_lists_responses():
     fit = fit_wls(x, y, w, DEFAULT_PARAMETERS, [f"scale_x:{i}" for i in range(8)])
     text = fit.summary(max_responses=3)
     assert "scale_x:2" in text and "scale_x:3" not in text and "stature_cm" in text
+
+
+def test_modifier_on_bodies_linear_in_the_parameters():
+    """PCA -> WLS -> b' = E(x_trg) + (b − E(x_src)) -> body: exact when bodies are linear in x."""
+    from usdbody.pca import GroupedPCA
+    from usdbody.types import BodyVectors
+
+    data, x, _, w = make_data(n=30, seed=21)
+    rng = np.random.default_rng(22)
+    base = rng.standard_normal((1, 20 * 3 * 2 + 100 * 3))
+    effect = rng.standard_normal((3, base.shape[1])) * 0.01
+    flat = base + (x - x.mean(axis=0)) @ effect  # (30, f), rank 3 after centring
+
+    def bodies(rows):
+        rows = np.atleast_2d(rows)
+        return BodyVectors(
+            rows[:, :60].reshape(-1, 20, 3), 1 + rows[:, 60:120].reshape(-1, 20, 3), rows[:, 120:].reshape(-1, 100, 3)
+        )
+
+    # variance=1: keep every real direction (the hip/waist one explains < 1 %).
+    pca = GroupedPCA(variance=1.0).fit(bodies(flat))
+    assert set(pca.n_components_.values()) == {3}
+    coefficients, residual = pca.transform(bodies(flat))
+    fit = fit_parameters(data, pca.stack_coefficients(coefficients), w, response_names=pca.coefficient_names_)
+    np.testing.assert_allclose(fit.r2, 1.0, atol=1e-10)
+    target = x[7] + [4.0, -0.05, 6.0]
+    moved = pca.stack_coefficients(coefficients)[3] + fit.delta(x[3], target)
+    body = pca.inverse_transform(pca.unstack_coefficients(moved), {k: v[3] for k, v in residual.items()})
+    expected = bodies(base + (target - x.mean(axis=0)) @ effect)
+    np.testing.assert_allclose(body.displacements, expected.displacements[0], atol=1e-10)
+    np.testing.assert_allclose(body.scales, expected.scales[0], atol=1e-10)
