@@ -246,8 +246,8 @@ def test_font_covers_the_label_alphabet():
 def test_render_is_deterministic():
     pts, counts, idx = uv_sphere(20, 24)
     bodies = [PreviewBody("a", pts * 0.5 + [0, 0.5, 0], np.zeros((2, 3)), [-1, 0]), PreviewBody("b", pts)]
-    a = encode_png(render_views(bodies, counts, idx))
-    b = encode_png(render_views(bodies, counts, idx))
+    a = encode_png(render_views(bodies, counts, idx, pixels_per_metre=120))
+    b = encode_png(render_views(bodies, counts, idx, pixels_per_metre=120))
     assert a == b
 
 
