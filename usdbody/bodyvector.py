@@ -45,6 +45,7 @@ import scipy.linalg
 import scipy.sparse
 
 from .errors import InputError, TopologyError, UsdFormatError
+from .jointregressor import attach_regressor  # noqa: F401  (re-exported: the importer uses it)
 from .skinning import local_from_world
 from .types import BodyVectors, Rig, Template
 
@@ -61,6 +62,7 @@ __all__ = [
     "joint_positions",
     "rig_body",
     "rebind",
+    "attach_regressor",
     "bind_axes",
     "weighted_joints",
     "DEFAULT_RIDGE",
@@ -237,6 +239,22 @@ class _Model:
         full = (self.a_T @ self.a).toarray()
         self.chol_full = scipy.linalg.cho_factor(full + self.ridge * np.eye(6 * m))
 
+        # The regressor as a sparse (m, n) matrix: a batch costs one sparse product
+        # instead of a (b, m, K, 3) gather.
+        self.regressor = None
+        reg = template.joint_regressor
+        if reg is not None:
+            if reg.indices.shape[0] != m or (reg.indices.size and (reg.indices.min() < 0 or reg.indices.max() >= n)):
+                raise UsdFormatError(
+                    f"template {template.name!r}: joint regressor has {reg.indices.shape[0]} joints"
+                    f" (vertices {reg.indices.min(initial=0)}..{reg.indices.max(initial=0)}) for {m} joints"
+                    f" and {n} vertices"
+                )
+            rows = np.repeat(np.arange(m), reg.indices.shape[1])
+            self.regressor = scipy.sparse.csr_matrix(
+                (reg.weights.ravel(), (rows, reg.indices.ravel().astype(np.int64))), shape=(m, n)
+            )
+
         self.supported = weighted_joints(template)
         self.donor = _donors(rig.parents, self.supported)
 
@@ -293,15 +311,12 @@ def decompose(template: Template, points, ridge: float = DEFAULT_RIDGE) -> BodyV
     single = q.ndim == 2
     qs = _to_skel(template, q.reshape(-1, model.n, 3))  # (b, n, 3)
     b, m = qs.shape[0], model.m
-    flat = qs.reshape(b, -1)  # (b, 3n)
-    reg = template.joint_regressor
+    reg = model.regressor
     if reg is not None:
-        if reg.indices.shape[0] != m or reg.indices.max(initial=0) >= model.n:
-            raise UsdFormatError(
-                f"template {template.name!r}: joint regressor has {reg.indices.shape[0]} joints"
-                f" (max vertex {reg.indices.max(initial=0)}) for {m} joints and {model.n} vertices"
-            )
-        t = reg(qs) - model.centres  # (b, m, 3)
+        # joints[b] = R @ qs[b]: stack the bodies as columns, (n, b*3) -> (m, b*3).
+        stacked = qs.transpose(1, 0, 2).reshape(model.n, 3 * b)
+        joints = (reg @ stacked).reshape(m, b, 3).transpose(1, 0, 2)
+        t = joints - model.centres  # (b, m, 3)
         s = _fit_scales(model, qs, t)
     else:
         # Fit relative to the mean offset so that the ridge on T does not break translation
