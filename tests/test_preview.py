@@ -171,7 +171,7 @@ def test_feet_align_or_keep_world_heights():
 
 def test_key_light_comes_from_the_upper_left():
     pts, counts, idx = uv_sphere()
-    img = render_views([PreviewBody("s", pts * 0.5)], counts, idx, views=("front",),
+    img = render_views([PreviewBody("s", pts * 0.5)], counts, idx, views="front",
                        pixels_per_metre=200, supersample=1).astype(int)
     ys, xs = np.nonzero(body_mask(img))
     cy, cx = int(ys.mean()), int(xs.mean())

@@ -440,6 +440,7 @@ def draw_skeleton(image: np.ndarray, uv: np.ndarray, parents) -> None:
     if parents is not None:
         child = np.flatnonzero(parents >= 0)
         a, b = uv[child], uv[parents[child]]
+        # Two dots per pixel of bone length leave no gaps in a 1-pixel-radius line.
         steps = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) * 2), 1).astype(np.int64)
         seg = np.repeat(np.arange(len(child)), steps + 1)
         s = (np.arange(len(seg)) - np.repeat(np.cumsum(steps + 1) - steps - 1, steps + 1)) / steps[seg]
@@ -465,7 +466,7 @@ def render_views(bodies: Sequence[PreviewBody], face_vertex_counts, face_vertex_
     Returns an (H, W, 3) uint8 image.
     """
     bodies = list(bodies)
-    views = tuple(views)
+    views = (views,) if isinstance(views, str) else tuple(views)
     _check_inputs(bodies, views, pixels_per_metre, height_px)
     if not _positive(supersample, integer=True):
         raise ParameterError(f"supersample must be a positive integer, got {supersample}")
