@@ -301,6 +301,13 @@ def test_unknown_variable(sample):
         calibrate(sample, "waist_cm~fat_percent=0")
 
 
+def test_constant_or_collinear_regressor(sample):
+    with pytest.raises(ParameterError, match="'flat' .* no variance"):
+        calibrate(dict(sample, flat=np.full(60, 2.0)), "stature_cm~flat=0")
+    with pytest.raises(ParameterError, match="collinear"):
+        calibrate(dict(sample, twice=2 * sample["fat_percent"]), "stature_cm~fat_percent+twice=0,0")
+
+
 def test_non_finite_variable(sample):
     data = dict(sample, fat_percent=np.where(np.arange(60) == 3, np.nan, sample["fat_percent"]))
     with pytest.raises(ParameterError, match="fat_percent"):

@@ -246,11 +246,20 @@ def _constraint_rows(data: Mapping, con: CalibrationConstraint) -> tuple:
     x = np.column_stack([_column(data, r) for r in con.regressors])  # (n, q)
     if x.shape[0] != y.shape[0]:
         raise ParameterError(f"calibration variables of {con} have different lengths")
+    for j, name in enumerate(con.regressors):
+        if np.ptp(x[:, j]) == 0.0:
+            raise ParameterError(
+                f"calibration regressor {name!r} of {con} has no variance (all {x[0, j]:g})"
+            )
+    centred = x - x.mean(axis=0)
+    if np.linalg.matrix_rank(centred / np.abs(centred).max(axis=0)) < x.shape[1]:
+        raise ParameterError(f"calibration regressors of {con} are collinear")
+    before = weighted_coefficients(x, y)
     b = np.asarray(con.coefficients)
     a = float(y.mean() - x.mean(axis=0) @ b) if con.intercept is None else con.intercept
     design = np.column_stack([np.ones_like(y), x])  # (n, q+1)
     residual = design @ np.concatenate([[a], b]) - y  # r_k = x_k·β − y_k
-    return (design * residual[:, None]).T, a, weighted_coefficients(x, y)
+    return (design * residual[:, None]).T, a, before
 
 
 def _system(rows: Sequence[np.ndarray], n: int) -> tuple:
