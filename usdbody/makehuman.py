@@ -14,7 +14,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ParameterError, SourceError
-from .makehuman_files import N_BODY_VERTICES, BaseMesh, _groups_from_ranges, _read_json, read_obj, read_target
+from .makehuman_files import N_BODY_VERTICES, BaseMesh, _add_modifier, _groups_from_ranges, _read_json, read_obj, read_target
 from .skinning import local_from_world
 from .types import Rig, Template
 
@@ -328,39 +328,6 @@ class MakeHumanSource:
                 raise SourceError(f"{p}: key 'weights.{bone}': vertex ids must be non-negative integers and weights finite and >= 0")
             out[bone] = (a[:, 0].astype(np.int64), a[:, 1].copy())
         return out
-
-
-def _add_modifier(mods: dict, group: str, cat: Mapping):
-    """Enter one target.json category as ``group/name`` (and ``group/l-name``, ``group/r-name``)."""
-    name = cat["name"]
-
-    def rel(t):
-        return (f"{group}/{t}.target.gz",) if t else ()
-
-    if "opposites" in cat:
-        o = cat["opposites"]
-        side = {s: (rel(o[f"positive-{s}"]), rel(o[f"negative-{s}"])) for s in ("left", "right", "unsided")}
-    else:
-        # Categories without opposites: a single one-way target, or targets whose names
-        # end in the category's last two words (``<base>-<negative>-<positive>``).
-        targets = list(cat["targets"])
-        words = name.split("-")
-        neg_word, pos_word = (words[-2], words[-1]) if len(targets) > 1 and len(words) > 1 else ("", None)
-        side = {s: ((), ()) for s in ("left", "right", "unsided")}
-        for t in targets:
-            s = "left" if t.startswith("l-") else "right" if t.startswith("r-") else "unsided"
-            pos, neg = side[s]
-            if pos_word is None or t.endswith("-" + pos_word):
-                pos += rel(t)
-            elif t.endswith("-" + neg_word):
-                neg += rel(t)
-            side[s] = (pos, neg)
-    if cat["has_left_and_right"]:
-        mods[f"{group}/l-{name}"] = side["left"]
-        mods[f"{group}/r-{name}"] = side["right"]
-        mods[f"{group}/{name}"] = (side["left"][0] + side["right"][0], side["left"][1] + side["right"][1])
-    else:
-        mods[f"{group}/{name}"] = side["unsided"]
 
 
 def _parse_placement(raw, where: str, path: Path, groups: Mapping[str, np.ndarray]) -> dict:

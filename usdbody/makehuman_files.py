@@ -1,4 +1,4 @@
-"""Parsers for MakeHuman files: the OBJ base mesh, gzipped targets and JSON, with line-exact errors."""
+"""Parsers for MakeHuman files (OBJ base mesh, gzipped targets, JSON, target.json categories) with line-exact errors."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import gzip
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 
@@ -52,7 +53,7 @@ def _read_json(path: Path):
 def _bad_numbers_line(lines: list[str], line_numbers, n_expected: int, parse, what: str, path: Path):
     """Find the first line whose fields are not ``n_expected`` numbers; return a SourceError."""
     for ln in line_numbers:
-        fields = lines[ln].split()[1:] if what != "target" else lines[ln].split()
+        fields = lines[ln].split()[1:]
         if len(fields) < n_expected:
             return SourceError(f"{path} line {ln + 1}: expected {n_expected} numbers, found {len(fields)} ({lines[ln].strip()!r})")
         try:
@@ -190,3 +191,37 @@ def _groups_from_ranges(raw, path: Path) -> dict[str, np.ndarray]:
         idx = np.concatenate([np.arange(a, b + 1) for a, b in ranges]) if len(ranges) else np.zeros(0, np.int64)
         groups[name] = np.unique(idx)
     return groups
+
+
+def _add_modifier(mods: dict, group: str, cat: Mapping):
+    """Enter one target.json category as ``group/name`` (and ``group/l-name``, ``group/r-name``)."""
+    name = cat["name"]
+
+    def rel(t):
+        return (f"{group}/{t}.target.gz",) if t else ()
+
+    if "opposites" in cat:
+        o = cat["opposites"]
+        side = {s: (rel(o[f"positive-{s}"]), rel(o[f"negative-{s}"])) for s in ("left", "right", "unsided")}
+    else:
+        # Categories without opposites: a single one-way target, or targets whose names
+        # end in the category's last two words (``<base>-<negative>-<positive>``).
+        targets = list(cat["targets"])
+        words = name.split("-")
+        neg_word, pos_word = (words[-2], words[-1]) if len(targets) > 1 and len(words) > 1 else ("", None)
+        side = {s: ((), ()) for s in ("left", "right", "unsided")}
+        for t in targets:
+            s = "left" if t.startswith("l-") else "right" if t.startswith("r-") else "unsided"
+            pos, neg = side[s]
+            if pos_word is None or t.endswith("-" + pos_word):
+                pos += rel(t)
+            elif t.endswith("-" + neg_word):
+                neg += rel(t)
+            side[s] = (pos, neg)
+    if cat["has_left_and_right"]:
+        mods[f"{group}/l-{name}"] = side["left"]
+        mods[f"{group}/r-{name}"] = side["right"]
+        mods[f"{group}/{name}"] = (side["left"][0] + side["right"][0], side["left"][1] + side["right"][1])
+    else:
+        mods[f"{group}/{name}"] = side["unsided"]
+
