@@ -91,6 +91,9 @@ def write_obj(path, points: np.ndarray, counts: np.ndarray, indices: np.ndarray,
     try:
         with os.fdopen(fd, "w") as f:
             f.writelines(lines)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -40,6 +40,9 @@ def write_text_atomic(path, text: str) -> Path:
     try:
         with os.fdopen(fd, "w", newline="") as f:
             f.write(text)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

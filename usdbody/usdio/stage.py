@@ -34,9 +34,12 @@ def check_output_path(path) -> Path:
     return path
 
 
-def new_stage(default_prim: str | None = None) -> Usd.Stage:
-    """An in-memory stage with upAxis Y, metersPerUnit 1 and 24 timeCodesPerSecond."""
-    stage = Usd.Stage.CreateInMemory()
+def new_stage(default_prim: str | None = None, layer: Sdf.Layer | None = None) -> Usd.Stage:
+    """An in-memory stage with upAxis Y, metersPerUnit 1 and 24 timeCodesPerSecond.
+
+    layer : an anonymous layer to use as root (keep a reference to it to outlive the stage).
+    """
+    stage = Usd.Stage.Open(layer) if layer is not None else Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
     stage.SetTimeCodesPerSecond(TIME_CODES_PER_SECOND)
@@ -44,6 +47,12 @@ def new_stage(default_prim: str | None = None) -> Usd.Stage:
     if default_prim:
         stage.GetRootLayer().defaultPrim = default_prim
     return stage
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def save_stage(stage: Usd.Stage, path) -> Path:
@@ -58,6 +67,7 @@ def save_stage(stage: Usd.Stage, path) -> Path:
         # Export writes a fresh layer with the right file format for the suffix.
         if not stage.GetRootLayer().Export(tmp):
             raise OutputError(f"{path}: USD could not write the file")
+        os.chmod(tmp, _umask_mode())  # mkstemp makes 0600 files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -74,6 +84,7 @@ def save_layer(layer: Sdf.Layer, path) -> Path:
     try:
         if not layer.Export(tmp):
             raise OutputError(f"{path}: USD could not write the file")
+        os.chmod(tmp, _umask_mode())  # mkstemp makes 0600 files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -1,0 +1,92 @@
+"""``usdbody fit``: measure, decompose, PCA, calibrate and regress: the body-shape model asset."""
+
+from __future__ import annotations
+
+NAME = "fit"
+HELP = "fit the body-shape model (PCA + calibrated weighted regression) on example bodies"
+DESCRIPTION = """Fit the paper's modifier model on a correspondence set: measure every body, decompose
+it into a body vector (joint translation and scale through the skinning, plus displacements), fit
+a PCA per component group, calibrate the sample weights (Deville-Sarndal) and regress every PCA
+coefficient on the parameters by weighted least squares.
+
+--calibrate takes 'RESPONSE~REGRESSOR=SLOPE' (optionally '@INTERCEPT'), e.g. the default
+'stature_cm~fat_percent=0' makes stature and fat % uncorrelated in the weighted sample; repeat it
+for several constraints, or pass 'none'.
+
+example:
+  usdbody fit --template sample_assets/template.usda --examples sample_assets/examples_female.usdc \\
+      --out female_model.usda"""
+
+
+def add_arguments(p):
+    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--examples", required=True, metavar="E", help="correspondence set")
+    p.add_argument("--params", nargs="+", metavar="NAME", default=None,
+                   help="regression parameters (default: fat_percent hip_waist_ratio stature_cm)")
+    p.add_argument("--calibrate", action="append", metavar="SPEC",
+                   help="calibration constraint (default 'stature_cm~fat_percent=0'; 'none' for none)")
+    p.add_argument("--bounds", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="keep calibration weights in [LO, HI] (bounded variant, e.g. 0.1 10)")
+    p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
+    p.add_argument("--max-components", type=int, default=25, help="PCA components per group cap (default 25)")
+    p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
+    p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
+
+
+def run(args) -> int:
+    import sys
+    import time
+
+    import numpy as np
+
+    from ..model import BodyShapeModel
+    from ..regression import DEFAULT_PARAMETERS
+    from ..usdio import examples as examples_io
+    from ..usdio import skel as skel_io
+    from ..usdio.model import write_model
+    from ..usdio.stage import check_output_path
+
+    out = check_output_path(args.out)
+    t0 = time.perf_counter()
+
+    def progress(step):
+        print(f"  [{time.perf_counter() - t0:5.1f} s] {step}", file=sys.stderr, flush=True)
+
+    progress("reading")
+    template = skel_io.read_template(args.template)
+    bodies = examples_io.read_examples(args.examples, template)
+    cal = args.calibrate or ["stature_cm~fat_percent=0"]
+    cal = None if [c.lower() for c in cal] == ["none"] else tuple(cal)
+    model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
+                           max_components=args.max_components, calibration=cal,
+                           calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
+    model.fit(template, bodies, progress=progress)
+    progress("writing")
+    write_model(model, template, args.template, out)
+    print(summary(model, len(bodies), out, time.perf_counter() - t0))
+    return 0
+
+
+def summary(model, n, out, seconds) -> str:
+    import numpy as np
+
+    pca = model.pca_
+    lines = [f"{out}: model of {n} bodies ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",
+             "  components per group (explained variance):"]
+    for g in pca.groups_:
+        lines.append(f"    {g.name:<15} {pca.n_components_[g.name]:3d}  "
+                     f"({100 * float(np.sum(pca.explained_variance_ratio_[g.name])):.2f} %)")
+    c = model.calibration_
+    if c is not None:
+        for con, b, a in zip(c.constraints, c.coefficients_before, c.coefficients_after):
+            lines.append(f"  calibration {con}: slope {b[1]:+.4g} -> {a[1]:+.3g} "
+                         f"(weights {c.weights.min():.3f}..{c.weights.max():.3f}, {c.n_negative} negative)")
+    else:
+        lines.append("  no calibration (uniform weights)")
+    lines.append("  parameters (sample range, calibrated mean +- SD):")
+    for p in model.parameters_:
+        lines.append(f"    {p.name:<16} {p.minimum:8.3f} .. {p.maximum:8.3f}  mean {p.mean:8.3f} +- {p.std:.3f} {p.unit}")
+    r2 = model.regression_.r2
+    lines.append(f"  regression: {len(r2)} coefficients, R^2 median {np.median(r2):.3f}, "
+                 f"{int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
+    return "\n".join(lines)

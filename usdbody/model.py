@@ -1,0 +1,350 @@
+"""BodyShapeModel: fit (measure, decompose, PCA, calibrate, regress), modify and synthesize; pure numpy."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from .anthropometry import MEASUREMENT_FIELDS, Landmarks, load_landmarks, measure
+from .bodyvector import decompose, joint_positions, reconstruct, skeleton_points
+from .calibration import CalibrationConstraint, CalibrationResult, calibrate, parse_constraints
+from .errors import ParameterError, SkeletonMismatchError, TopologyError
+from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
+from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
+from .types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
+
+UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
+EXTRAPOLATION_SDS = 3.0
+
+
+def unit_of(name: str) -> str:
+    return "cm" if name.endswith("_cm") else UNITS.get(name, "")
+
+
+class ExtrapolationWarning(UserWarning):
+    """A target outside the model's sample range."""
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """A model parameter: its unit and its sample range (mean/std weighted by the calibration)."""
+
+    name: str
+    unit: str
+    minimum: float
+    maximum: float
+    mean: float
+    std: float
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """A body produced by the model.
+
+    points : (n_vertices, 3) float64 rest shape in the dress pose
+    joints : (n_joints, 3) float64 joint centres (c_j + T'_j)
+    body_vector : BodyVectors
+    """
+
+    points: np.ndarray
+    joints: np.ndarray
+    body_vector: BodyVectors
+
+
+def _weighted_std(x, w):
+    m = np.sum(w * x) / np.sum(w)
+    return float(np.sqrt(np.sum(w * (x - m) ** 2) / np.sum(w) * len(x) / max(len(x) - 1, 1))), float(m)
+
+
+class BodyShapeModel:
+    """The paper's modifier synthesizer.
+
+    Parameters
+    ----------
+    parameters : names of measured fields (see anthropometry.MEASUREMENT_FIELDS) used as regressors.
+    variance, max_components : PCA component choice per group.
+    calibration : constraint spec(s) like ``"stature_cm~fat_percent=0"``, or None for no calibration.
+    calibration_bounds : (lo, hi) to keep the weights in a range, or None.
+    prune_alpha : set slopes with p above this to 0, or None.
+    groups : PCA groups (default: the paper's nine).
+
+    Learned attributes: ``template_checksum_``, ``topology_checksum_``, ``body_names_``, ``sexes_``,
+    ``measurements_`` {field: (n,)}, ``pca_``, ``coefficients_`` (n, K), ``calibration_``,
+    ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``.
+    """
+
+    def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
+                 max_components: int | None = 25, calibration=("stature_cm~fat_percent=0",),
+                 calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS):
+        self.parameters = tuple(parameters) if not isinstance(parameters, str) else (parameters,)
+        self.variance = variance
+        self.max_components = max_components
+        self.calibration = calibration
+        self.calibration_bounds = calibration_bounds
+        self.prune_alpha = prune_alpha
+        self.groups = groups
+
+    # --- fitting ---------------------------------------------------------------------------
+
+    def _check_parameters(self):
+        unknown = [p for p in self.parameters if p not in MEASUREMENT_FIELDS]
+        if unknown:
+            raise ParameterError(f"unknown parameter {unknown[0]!r}; measured fields: {', '.join(MEASUREMENT_FIELDS)}")
+        if not self.parameters or len(set(self.parameters)) != len(self.parameters):
+            raise ParameterError(f"parameters {self.parameters} must be distinct and at least one")
+
+    def fit(self, template: Template, bodies: BodySet, measurements=None, landmarks: Landmarks | None = None,
+            progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
+        """Measure, decompose, fit the PCA, calibrate and regress; returns self."""
+        say = progress or (lambda step: None)
+        self._check_parameters()
+        n = len(bodies)
+        if n < len(self.parameters) + 2:
+            raise ParameterError(f"{n} examples for {len(self.parameters)} parameters; need at least "
+                                 f"{len(self.parameters) + 2}")
+        if bodies.points.shape[1] != template.n_vertices:
+            raise TopologyError(f"examples have {bodies.points.shape[1]} vertices, the template has {template.n_vertices}")
+        self.landmarks_ = landmarks if landmarks is not None else load_landmarks()
+        say("measuring")
+        if measurements is None:
+            measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                                   bodies.sexes, self.landmarks_, names=bodies.names)
+        self.measurements_ = {f: np.array(measurements.column(f), dtype=np.float64) for f in MEASUREMENT_FIELDS}
+        say("decomposing")
+        bv = decompose(template, bodies.points)
+        say("PCA")
+        self.pca_ = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
+        coeffs, _ = self.pca_.transform(bv)
+        self.coefficients_ = self.pca_.stack_coefficients(coeffs)
+        say("calibrating")
+        if self.calibration:
+            self.calibration_ = calibrate(self.measurements_, parse_constraints(self.calibration), self.calibration_bounds)
+            self.weights_ = np.array(self.calibration_.weights, dtype=np.float64)
+        else:
+            self.calibration_ = None
+            self.weights_ = np.ones(n)
+        say("regressing")
+        x = np.stack([self.measurements_[p] for p in self.parameters], axis=1)
+        fit = fit_wls(x, self.coefficients_, self.weights_, self.parameters, self.pca_.coefficient_names_)
+        self.regression_ = prune(fit, self.prune_alpha) if self.prune_alpha is not None else fit
+        self.parameters_ = tuple(self._info(p, x[:, i]) for i, p in enumerate(self.parameters))
+        self.template_checksum_ = template_checksum(template)
+        self.topology_checksum_ = topology_checksum(template)
+        self.body_names_ = tuple(bodies.names)
+        self.sexes_ = tuple(bodies.sexes)
+        return self
+
+    def _info(self, name, values):
+        std, mean = _weighted_std(values, self.weights_)
+        return ParameterInfo(name, unit_of(name), float(values.min()), float(values.max()), mean, std)
+
+    # --- using ------------------------------------------------------------------------------
+
+    @property
+    def parameter_names(self) -> tuple:
+        return tuple(p.name for p in self.parameters_)
+
+    def check_template(self, template: Template, what: str = "body") -> None:
+        """TopologyError / SkeletonMismatchError when a body's template differs from the model's."""
+        if template.n_vertices != self.pca_.counts_["displacements"]:
+            raise TopologyError(f"{what}: has {template.n_vertices} vertices, the model's template has "
+                                f"{self.pca_.counts_['displacements']}")
+        if template.n_joints != self.pca_.counts_["translations"]:
+            raise SkeletonMismatchError(f"{what}: has {template.n_joints} joints, the model's template has "
+                                        f"{self.pca_.counts_['translations']}")
+        if topology_checksum(template) != self.topology_checksum_:
+            raise TopologyError(f"{what}: faces or joint names differ from the model's template")
+
+    def parameter_vector(self, values: Mapping[str, float], base=None, what: str = "target") -> np.ndarray:
+        """(p,) values in model order; names not given keep ``base`` (p,)."""
+        unknown = [k for k in values if k not in self.parameter_names]
+        if unknown:
+            raise ParameterError(f"{what}: unknown parameter {unknown[0]!r}; the model's parameters are "
+                                 f"{', '.join(self.parameter_names)}")
+        out = np.array(base, dtype=np.float64) if base is not None else np.full(len(self.parameters_), np.nan)
+        for i, p in enumerate(self.parameter_names):
+            if p in values:
+                v = float(values[p])
+                if not np.isfinite(v):
+                    raise ParameterError(f"{what}: {p}={values[p]!r} is not a finite number")
+                out[i] = v
+        missing = [p for p, v in zip(self.parameter_names, out) if not np.isfinite(v)]
+        if missing:
+            raise ParameterError(f"{what}: no value for {', '.join(missing)}")
+        return out
+
+    def check_range(self, x: np.ndarray, allow_extrapolation: bool = False, what: str = "target") -> list:
+        """Warn for values outside the sample range; refuse beyond 3 sample SDs unless allowed."""
+        notes = []
+        for v, info in zip(x, self.parameters_):
+            if info.minimum <= v <= info.maximum:
+                continue
+            sds = abs(v - info.mean) / info.std if info.std > 0 else np.inf
+            msg = (f"{what} {info.name}={v:g} is outside the sample range [{info.minimum:.4g}, {info.maximum:.4g}] "
+                   f"({sds:.1f} SD from the mean {info.mean:.4g})")
+            if sds > EXTRAPOLATION_SDS and not allow_extrapolation:
+                raise ParameterError(f"{msg}; beyond {EXTRAPOLATION_SDS:g} SD the linear model is not trusted "
+                                     f"(--allow-extrapolation to force)")
+            warnings.warn(msg, ExtrapolationWarning)
+            notes.append(msg)
+        return notes
+
+    def encode(self, template: Template, points) -> tuple:
+        """Body -> (coefficients (K,), residual {group: (f,)}); the identity the modifier keeps."""
+        bv = decompose(template, points)
+        coeffs, residual = self.pca_.transform(bv)
+        return self.pca_.stack_coefficients(coeffs), residual
+
+    def decode(self, template: Template, coefficients: np.ndarray, residual=None) -> Shape:
+        """(K,) coefficients (+ residual) -> Shape."""
+        bv = self.pca_.inverse_transform(self.pca_.unstack_coefficients(coefficients), residual)
+        return Shape(reconstruct(template, bv), joint_positions(template, bv), bv)
+
+    def modify_encoded(self, template, coefficients, residual, x_src, x_trg) -> Shape:
+        """b' = E(x_trg) + (b - E(x_src)) in coefficient space, residual kept."""
+        delta = self.regression_.delta(np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64))
+        return self.decode(template, coefficients + delta, residual)
+
+    def modify(self, template: Template, points, x_src, x_trg) -> Shape:
+        """The body ``points`` moved from parameters x_src (p,) to x_trg (p,), identity kept."""
+        c, r = self.encode(template, points)
+        return self.modify_encoded(template, c, r, x_src, x_trg)
+
+    def synthesize(self, template: Template, x) -> Shape:
+        """The average body E(x) for parameters x (p,): no residual."""
+        return self.decode(template, self.regression_.predict(np.asarray(x, dtype=np.float64)), None)
+
+    def shape_per_unit(self, template: Template) -> dict:
+        """{parameter: (n_vertices, 3)} rest-shape change per +1 unit of each parameter.
+
+        Exact for any body, because the rest shape is linear in the body vector (skeleton_points is
+        linear in (T, s)) and the body vector is linear in the coefficients.
+        """
+        zero = self.pca_.stack_coefficients({g: np.zeros(k) for g, k in self.pca_.n_components_.items()})
+        base = self.decode(template, zero).points
+        out = {}
+        slopes = self.regression_.slopes  # (K, p)
+        for i, p in enumerate(self.parameter_names):
+            out[p] = self.decode(template, zero + slopes[:, i]).points - base
+        return out
+
+    # --- serialisation ----------------------------------------------------------------------
+
+    def to_arrays(self) -> dict:
+        """Every learned quantity as {key: numpy array or str}: the model asset's content."""
+        d = {"parameters": np.array(self.parameter_names), "body_names": np.array(self.body_names_),
+             "sexes": np.array(self.sexes_), "weights": self.weights_, "coefficients": self.coefficients_,
+             "template_checksum": self.template_checksum_, "topology_checksum": self.topology_checksum_,
+             "landmarks": self.landmarks_.to_json(), "settings": np.array([
+                 self.variance, np.nan if self.max_components is None else self.max_components,
+                 np.nan if self.prune_alpha is None else self.prune_alpha])}
+        for f in MEASUREMENT_FIELDS:
+            d[f"measurements/{f}"] = self.measurements_[f]
+        d["parameter_info"] = np.array([[p.minimum, p.maximum, p.mean, p.std] for p in self.parameters_])
+        pca = self.pca_
+        d["pca/groups"] = np.array([f"{g.name}:{g.component}:{'' if g.axis is None else g.axis}" for g in pca.groups_])
+        d["pca/counts"] = np.array([pca.counts_[c] for c in ("translations", "scales", "displacements")])
+        d["pca/n_samples"] = np.array([pca.n_samples_])
+        for g in pca.groups_:
+            k = g.name
+            d[f"pca/{k}/mean"] = pca.means_[k]
+            d[f"pca/{k}/components"] = pca.components_[k]
+            d[f"pca/{k}/explained_variance"] = pca.explained_variance_[k]
+            d[f"pca/{k}/explained_variance_ratio"] = pca.explained_variance_ratio_[k]
+            d[f"pca/{k}/total_variance"] = np.array([pca.total_variance_[k]])
+        r = self.regression_
+        for f in dataclasses.fields(r):
+            v = getattr(r, f.name)
+            if f.name in ("param_names", "response_names"):
+                d[f"regression/{f.name}"] = np.array(v)
+            elif f.name == "alpha":
+                d["regression/alpha"] = np.array([np.nan if v is None else v])
+            else:
+                d[f"regression/{f.name}"] = np.asarray(v)
+        c = self.calibration_
+        if c is not None:
+            d["calibration/constraints"] = np.array([str(x) for x in c.constraints])
+            d["calibration/intercepts"] = np.array(c.intercepts, dtype=np.float64)
+            for i, (b, a) in enumerate(zip(c.coefficients_before, c.coefficients_after)):
+                d[f"calibration/constraint{i}/before"] = np.asarray(b, dtype=np.float64)
+                d[f"calibration/constraint{i}/after"] = np.asarray(a, dtype=np.float64)
+            d["calibration/n_negative"] = np.array([c.n_negative])
+            d["calibration/bounds"] = np.array(c.bounds if c.bounds is not None else [np.nan, np.nan], dtype=np.float64)
+        return d
+
+    @classmethod
+    def from_arrays(cls, d: Mapping) -> "BodyShapeModel":
+        """Inverse of :meth:`to_arrays`."""
+        s = d["settings"]
+        m = cls(parameters=tuple(str(x) for x in d["parameters"]), variance=float(s[0]),
+                max_components=None if np.isnan(s[1]) else int(s[1]),
+                prune_alpha=None if np.isnan(s[2]) else float(s[2]))
+        m.body_names_ = tuple(str(x) for x in d["body_names"])
+        m.sexes_ = tuple(str(x) for x in d["sexes"])
+        m.weights_ = np.asarray(d["weights"], dtype=np.float64)
+        m.coefficients_ = np.asarray(d["coefficients"], dtype=np.float64)
+        m.template_checksum_ = str(d["template_checksum"])
+        m.topology_checksum_ = str(d["topology_checksum"])
+        m.landmarks_ = Landmarks.from_json(str(d["landmarks"]))
+        m.measurements_ = {f: np.asarray(d[f"measurements/{f}"], dtype=np.float64) for f in MEASUREMENT_FIELDS}
+        info = np.asarray(d["parameter_info"], dtype=np.float64).reshape(-1, 4)
+        m.parameters_ = tuple(ParameterInfo(p, unit_of(p), *map(float, row)) for p, row in zip(m.parameters, info))
+        pca = GroupedPCA.__new__(GroupedPCA)
+        groups = []
+        for spec in d["pca/groups"]:
+            name, comp, axis = str(spec).split(":")
+            groups.append(PCAGroup(name, comp, None if axis == "" else int(axis)))
+        pca.groups, pca.groups_ = tuple(groups), tuple(groups)
+        pca.variance, pca.max_components = m.variance, m.max_components
+        pca.counts_ = dict(zip(("translations", "scales", "displacements"), (int(x) for x in d["pca/counts"])))
+        pca.n_samples_ = int(np.asarray(d["pca/n_samples"])[0])
+        pca.means_, pca.components_, pca.explained_variance_, pca.explained_variance_ratio_ = {}, {}, {}, {}
+        pca.n_components_, pca.total_variance_, pca.n_features_ = {}, {}, {}
+        for g in groups:
+            k = g.name
+            pca.means_[k] = np.asarray(d[f"pca/{k}/mean"], dtype=np.float64)
+            comps = np.asarray(d[f"pca/{k}/components"], dtype=np.float64)
+            pca.components_[k] = comps.reshape(-1, pca.means_[k].size) if comps.size else comps.reshape(0, pca.means_[k].size)
+            pca.explained_variance_[k] = np.asarray(d[f"pca/{k}/explained_variance"], dtype=np.float64)
+            pca.explained_variance_ratio_[k] = np.asarray(d[f"pca/{k}/explained_variance_ratio"], dtype=np.float64)
+            pca.total_variance_[k] = float(np.asarray(d[f"pca/{k}/total_variance"])[0])
+            pca.n_components_[k] = int(pca.components_[k].shape[0])
+            pca.n_features_[k] = int(pca.means_[k].size)
+        pca.coefficient_names_ = tuple(f"{g.name}:{i}" for g in groups for i in range(pca.n_components_[g.name]))
+        m.pca_ = pca
+        kw = {}
+        for f in dataclasses.fields(RegressionFit):
+            v = d[f"regression/{f.name}"]
+            if f.name in ("param_names", "response_names"):
+                kw[f.name] = tuple(str(x) for x in v)
+            elif f.name == "alpha":
+                kw[f.name] = None if np.isnan(v[0]) else float(v[0])
+            elif f.name in ("n", "df_resid"):
+                kw[f.name] = int(v)
+            else:
+                kw[f.name] = np.asarray(v)
+        kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
+        for key in ("se", "t", "p_values"):
+            kw[key] = kw[key].reshape(kw["coef"].shape)
+        kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
+        kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
+        m.regression_ = RegressionFit(**kw)
+        if "calibration/constraints" in d:
+            cons = parse_constraints([str(x) for x in d["calibration/constraints"]])
+            b = np.asarray(d["calibration/bounds"], dtype=np.float64)
+            m.calibration = tuple(str(x) for x in d["calibration/constraints"])
+            m.calibration_ = CalibrationResult(
+                weights=m.weights_, constraints=cons,
+                intercepts=tuple(float(x) for x in d["calibration/intercepts"]),
+                coefficients_before=tuple(np.asarray(d[f"calibration/constraint{i}/before"]) for i in range(len(cons))),
+                coefficients_after=tuple(np.asarray(d[f"calibration/constraint{i}/after"]) for i in range(len(cons))),
+                n_negative=int(np.asarray(d["calibration/n_negative"])[0]),
+                bounds=None if np.isnan(b).all() else (float(b[0]), float(b[1])))
+            m.calibration_bounds = m.calibration_.bounds
+        else:
+            m.calibration, m.calibration_ = None, None
+        return m
