@@ -31,6 +31,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.linalg
 
 from .errors import InputError, SkeletonMismatchError, SourceError, TopologyError
 from .types import BodySet, JointRegressor, Template
@@ -77,6 +78,13 @@ def _check_bodies(template: Template, bodies: BodySet) -> None:
         raise InputError("bodies contain NaN/inf points or reference joints")
 
 
+def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
+    """Solve (gram + lam I) x = rhs: Cholesky when lam > 0, minimum-norm least squares otherwise."""
+    if lam > 0:
+        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(gram + lam * np.eye(len(gram))), rhs)
+    return np.linalg.lstsq(gram, rhs, rcond=None)[0]
+
+
 def fit_joint_regressor(
     template: Template, bodies: BodySet, n_support: int = DEFAULT_SUPPORT, ridge: float = DEFAULT_RIDGE
 ) -> JointRegressor:
@@ -112,11 +120,11 @@ def fit_joint_regressor(
         y = (bodies.reference_joints[:, j, :] - mean).reshape(3 * b)
         if k <= 3 * b:
             # Primal: (xc^T xc + lam I) v = xc^T y; v is orthogonal to 1 because the
-            # columns of xc^T (rows of xc) are centred (lam > 0), or projected below.
-            v = np.linalg.lstsq(xc.T @ xc + lam * np.eye(k), xc.T @ y, rcond=None)[0]
+            # rows of xc are centred (xc 1 = 0), or projected below when lam = 0.
+            v = _spd_solve(xc.T @ xc, lam, xc.T @ y)
         else:
             # Dual: v = xc^T (xc xc^T + lam I)^-1 y lies in the span of the centred rows.
-            v = xc.T @ np.linalg.lstsq(xc @ xc.T + lam * np.eye(3 * b), y, rcond=None)[0]
+            v = xc.T @ _spd_solve(xc @ xc.T, lam, y)
         v -= v.mean()  # exact affine constraint even when lam = 0 leaves a null direction
         indices[j] = sup
         weights[j] = 1.0 / k + v
