@@ -147,9 +147,10 @@ def main(root: str, out: str) -> None:
           "perpendicular to the upper arm's axis (centres of arm bands at 30 % and 80 % of the "
           "humerus).", "left_arm", acromion, olecranon, (0.5, 0.5), normal=(arm_top, arm_low),
           seed=arm_mid),
-        g("calf", "Left calf girth: the largest horizontal girth between 10 % and 70 % of the way "
-          "from the knee to just above the ankle (band centres).",
-          "trunk_legs", knee_band, ankle_band, (0.1, 0.7), 13, "max"),
+        g("calf", "Left calf girth: the largest horizontal girth between 20 % and 55 % of the way "
+          "from the knee to just above the ankle (band centres), where the calf muscle bulges; "
+          "starting lower than the knee keeps thin, bulgeless legs from reporting the knee.",
+          "trunk_legs", knee_band, ankle_band, (0.2, 0.55), 8, "max"),
     ]
     lm = Landmarks(
         N_BODY,
