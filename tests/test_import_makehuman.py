@@ -41,14 +41,15 @@ def test_template_matches_rig_definition(imported):
     rig = json.loads((MH / "rigs/standard/rig.game_engine.json").read_text())
     source = MakeHumanSource(MH)
     spec = source.rig_spec("game_engine")
-    _, tails = evaluate_placements(spec, default_human_points(source), source.vertex_groups())
+    heads, tails = evaluate_placements(spec, default_human_points(source), source.vertex_groups())
     assert spec.joint_paths == t.rig.joint_paths
-    for path, m, tail in zip(t.rig.joint_paths, t.rig.bind_transforms, tails):
+    for path, m, ehead, tail in zip(t.rig.joint_paths, t.rig.bind_transforms, heads, tails):
         bone = rig[path.rsplit("/", 1)[-1]]
         head = _yup(bone["head"]["default_position"])
         assert np.abs(m[3, :3] - head).max() < 1e-6, path
+        assert np.abs(m[3, :3] - ehead).max() < 1e-6, path
         y_axis = m[1, :3]
-        assert np.abs(y_axis - (tail - head) / np.linalg.norm(tail - head)).max() < 1e-6, path
+        assert np.abs(y_axis - (tail - ehead) / np.linalg.norm(tail - ehead)).max() < 1e-6, path
         assert np.abs(m[:3, :3] @ m[:3, :3].T - np.eye(3)).max() < 1e-9
     np.testing.assert_allclose(t.joint_weights.sum(axis=1), 1.0, atol=1e-6)
     # Parent-local rest transforms compose back to the bind pose.
@@ -102,7 +103,8 @@ def _fails(argv, out, capsys, *needles):
     for n in needles:
         assert n in err, err
     assert not os.path.exists(out)
-    assert not [p for p in os.listdir(os.path.dirname(out) or ".") if p.startswith(".t.")]
+    folder = os.path.dirname(out) or "."
+    assert not os.path.isdir(folder) or not [p for p in os.listdir(folder) if p.startswith(".t.")]
 
 
 def test_bad_inputs_exit_2_and_write_nothing(tmp_path, capsys):

@@ -1,0 +1,103 @@
+"""The modifier workflow: parse variant specs, modify (optionally to exact measured targets), rebind."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from .anthropometry import measure
+from .bodyvector import rebind
+from .errors import ComputationError, ParameterError
+from .model import BodyShapeModel
+from .types import Template
+
+TOLERANCES = {"fat_percent": 0.2, "hip_waist_ratio": 0.002, "stature_cm": 0.2}
+MAX_ITERATIONS = 12
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def parse_assignments(text: str, what: str) -> dict:
+    """'a=1,b=2.5' -> {'a': 1.0, 'b': 2.5}; ParameterError naming the bad part."""
+    out = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ParameterError(f"{what} {text!r}: expected param=value[,param=value...], got {part!r}")
+        try:
+            v = float(value)
+        except ValueError:
+            raise ParameterError(f"{what} {text!r}: {key}={value!r} is not a number") from None
+        if not np.isfinite(v):
+            raise ParameterError(f"{what} {text!r}: {key}={value!r} is not a finite number")
+        if key in out:
+            raise ParameterError(f"{what} {text!r}: {key} is given twice")
+        out[key] = v
+    return out
+
+
+def parse_variant_spec(spec: str) -> tuple:
+    """'NAME:param=value,...' -> (name, {param: value})."""
+    name, sep, rest = spec.partition(":")
+    if not sep or not rest.strip():
+        raise ParameterError(f"--variant {spec!r}: expected NAME:param=value[,param=value...]")
+    name = name.strip()
+    if not _IDENT.match(name):
+        raise ParameterError(f"--variant {spec!r}: variant name {name!r} is not a valid USD identifier "
+                             f"(letters, digits and _, not starting with a digit)")
+    if name == "original":
+        raise ParameterError(f"--variant {spec!r}: 'original' is reserved for the input body")
+    return name, parse_assignments(rest, f"--variant {name}")
+
+
+def measure_params(model: BodyShapeModel, template: Template, points: np.ndarray, sex: str) -> np.ndarray:
+    """(p,) model parameters measured on one body."""
+    m = measure(points[None], template.face_vertex_counts, template.face_vertex_indices, [sex], model.landmarks_)
+    return np.array([m.column(p)[0] for p in model.parameter_names], dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class VariantResult:
+    name: str
+    shape: Template
+    target: np.ndarray
+    measured: np.ndarray
+    requested: np.ndarray  # what the model was asked for (differs from target with --exact)
+    iterations: int
+
+
+class BodyModifier:
+    """One body, encoded once, modified to any number of targets."""
+
+    def __init__(self, model: BodyShapeModel, template: Template, rigged: Template, sex: str,
+                 source: np.ndarray | None = None):
+        model.check_template(rigged, rigged.name)
+        self.model, self.template, self.rigged, self.sex = model, template, rigged, sex
+        self.coefficients, self.residual = model.encode(template, rigged.points)
+        self.source = measure_params(model, template, rigged.points, sex) if source is None else np.asarray(source, float)
+
+    def shape_for(self, requested: np.ndarray):
+        return self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
+
+    def variant(self, name: str, target: np.ndarray, exact: bool = False) -> VariantResult:
+        requested = np.array(target, dtype=np.float64)
+        shape = self.shape_for(requested)
+        measured = measure_params(self.model, self.template, shape.points, self.sex)
+        iterations = 0
+        if exact:
+            tol = np.array([TOLERANCES.get(p, 1e-3 * max(abs(t), 1.0)) for p, t in zip(self.model.parameter_names, target)])
+            # Fixed-point on the request: measured responds to requested with a slope near 1.
+            while np.any(np.abs(measured - target) > tol):
+                if iterations >= MAX_ITERATIONS:
+                    reached = ", ".join(f"{p}={m:.4g} (target {t:.4g})"
+                                        for p, m, t in zip(self.model.parameter_names, measured, target))
+                    raise ComputationError(f"--exact: variant {name} did not converge in {MAX_ITERATIONS} "
+                                           f"iterations; reached {reached}")
+                requested = requested + (target - measured)
+                shape = self.shape_for(requested)
+                measured = measure_params(self.model, self.template, shape.points, self.sex)
+                iterations += 1
+        rebound = rebind(self.rigged, shape.points, shape.joints, name=self.rigged.name)
+        return VariantResult(name, rebound, np.array(target, float), measured, requested, iterations)
