@@ -125,13 +125,17 @@ def test_bad_inputs_exit_2_and_write_nothing(tmp_path, capsys):
            str(tmp_path / "no/such/dir/t.usda"), capsys, "does not exist")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write to read-only folders")
 def test_unwritable_output(tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    _fails(["import-makehuman", "--source", str(MH), "--out", str(ro / "t.usda")], str(ro / "t.usda"), capsys,
-           "not writable")
+    # A directory where the file should go cannot be replaced, even by root.
+    (tmp_path / "t.usda").mkdir()
+    assert main(["import-makehuman", "--source", str(MH), "--out", str(tmp_path / "t.usda")]) == 2
+    assert "cannot be overwritten" in capsys.readouterr().err
+    if os.geteuid() != 0:  # root can write to read-only folders
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        _fails(["import-makehuman", "--source", str(MH), "--out", str(ro / "t.usda")], str(ro / "t.usda"), capsys,
+               "not writable")
 
 
 def test_output_must_be_usd(tmp_path, capsys):
