@@ -1,0 +1,173 @@
+"""Tests of usdbody.jointregressor: fitting, affine invariance, errors, accuracy on MakeHuman bodies."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usdbody import bodyvector as bvm
+from usdbody import jointregressor as jr
+from usdbody.errors import InputError, SkeletonMismatchError, TopologyError
+from usdbody.types import BodySet, JointRegressor, Rig, Template
+
+REPO = Path(__file__).resolve().parents[1]
+# Sample sets: the seeds the population command documents (female 1001, male 2002).
+SAMPLE_SEEDS = {"female": 1001, "male": 2002}
+SAMPLE_COUNT = 60
+
+
+def _makehuman_root() -> Path | None:
+    """A MakeHuman folder with the full targets (the population generator needs them)."""
+    for root in (REPO / "sample_assets" / "makehuman", REPO.parent / "shared" / "makehuman"):
+        if (root / "targets" / "target.json").is_file() and (root / "targets" / "macrodetails").is_dir():
+            return root
+    return None
+
+
+# --------------------------------------------------------------------------- synthetic
+
+
+def _toy(seed=0, n=400, m=5, b=60):
+    """A template-like object and bodies whose joints are a known affine map of the points."""
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(n, 3))
+    centres = rng.normal(size=(m, 3))
+    bind = np.tile(np.eye(4), (m, 1, 1))
+    bind[:, 3, :3] = centres
+    rig = Rig([f"j{i}" for i in range(m)], np.r_[-1, np.zeros(m - 1, int)], bind, bind)
+    tpl = Template(points, np.zeros(0), np.zeros(0), None, rig, np.zeros((n, 1)), np.ones((n, 1)), name="Toy")
+    # Bodies: template + a few random linear "targets" (as MakeHuman bodies are).
+    basis = rng.normal(scale=0.1, size=(8, n, 3))
+    coef = rng.normal(size=(b, 8))
+    bodies_pts = points + np.einsum("bt,tnc->bnc", coef, basis)
+    # True regressor: affine weights over each joint's 30 nearest template vertices.
+    k = 30
+    idx = np.argsort(np.linalg.norm(points[None] - centres[:, None], axis=2), axis=1)[:, :k]
+    w = rng.uniform(size=(m, k))
+    w /= w.sum(1, keepdims=True)
+    true = JointRegressor(idx, w)
+    bodies = BodySet([f"b{i}" for i in range(b)], ["female"] * b, bodies_pts, (), true(bodies_pts))
+    return tpl, bodies, true
+
+
+def test_fit_recovers_an_exact_affine_map():
+    tpl, bodies, true = _toy()
+    reg = jr.fit_joint_regressor(tpl, bodies, n_support=60, ridge=0.0)
+    assert np.allclose(reg.weights.sum(1), 1.0, atol=1e-12)
+    # Held-out bodies from the same linear family: predictions match the true map.
+    _, test, _ = _toy(seed=0, b=80)
+    fresh = test.points[60:]
+    assert np.abs(reg(fresh) - true(fresh)).max() < 1e-8
+    # Supports are the 60 nearest template vertices of each bind centre.
+    d = np.linalg.norm(tpl.points[None] - tpl.rig.bind_positions[:, None], axis=2)
+    assert np.array_equal(np.sort(reg.indices, 1), np.sort(np.argsort(d, 1)[:, :60], 1))
+
+
+def test_dual_and_primal_forms_agree():
+    tpl, bodies, _ = _toy(b=12)  # 3b = 36 rows: n_support 30 is primal, 50 is dual
+    few = BodySet(bodies.names, bodies.sexes, bodies.points, (), bodies.reference_joints
+                  + np.random.default_rng(1).normal(scale=1e-3, size=bodies.reference_joints.shape))
+    for k in (30, 50):
+        reg = jr.fit_joint_regressor(tpl, few, n_support=k, ridge=1e-4)
+        # Check the optimality of the constrained ridge problem directly (KKT system).
+        for j in range(tpl.n_joints):
+            x = few.points[:, reg.indices[j], :].transpose(0, 2, 1).reshape(-1, k)
+            y = few.reference_joints[:, j, :].reshape(-1)
+            lam = 3 * len(few) * 1e-4
+            kkt = np.block([[x.T @ x + lam * np.eye(k), np.ones((k, 1))], [np.ones((1, k)), np.zeros((1, 1))]])
+            w = np.linalg.solve(kkt, np.append(x.T @ y, 1.0))[:k]
+            assert np.allclose(reg.weights[j], w, atol=1e-9), (k, j)
+
+
+def test_regressor_is_affine_invariant_and_deterministic():
+    tpl, bodies, _ = _toy()
+    reg = jr.fit_joint_regressor(tpl, bodies, n_support=40, ridge=1e-3)
+    again = jr.fit_joint_regressor(tpl, bodies, n_support=40, ridge=1e-3)
+    assert np.array_equal(reg.indices, again.indices) and np.array_equal(reg.weights, again.weights)
+    rng = np.random.default_rng(3)
+    q = bodies.points[5]
+    a = rng.normal(size=(3, 3))
+    t = rng.normal(size=3)
+    assert np.allclose(reg(q @ a + t), reg(q) @ a + t, atol=1e-10)
+
+
+def test_errors():
+    tpl, bodies, true = _toy()
+    no_ref = BodySet(bodies.names, bodies.sexes, bodies.points)
+    with pytest.raises(InputError, match="no reference_joints"):
+        jr.fit_joint_regressor(tpl, no_ref)
+    wrong = BodySet(bodies.names, bodies.sexes, bodies.points[:, :-1], (), bodies.reference_joints)
+    with pytest.raises(TopologyError, match="399"):
+        jr.fit_joint_regressor(tpl, wrong)
+    with pytest.raises(InputError, match="n_support"):
+        jr.fit_joint_regressor(tpl, bodies, n_support=0)
+    with pytest.raises(SkeletonMismatchError, match="4 joints"):
+        jr.attach_regressor(tpl, JointRegressor(true.indices[:4], true.weights[:4]))
+    with pytest.raises(InputError, match="sum to 1"):
+        jr.attach_regressor(tpl, JointRegressor(true.indices, true.weights * 2))
+    assert jr.attach_regressor(tpl, true).joint_regressor is true
+
+
+# --------------------------------------------------------------------------- MakeHuman
+
+
+@pytest.fixture(scope="module")
+def makehuman():
+    root = _makehuman_root()
+    if root is None:
+        pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
+    from usdbody.makehuman import MakeHumanSource, build_template
+    from usdbody.makehuman_population import sample_population
+
+    source = MakeHumanSource(root)
+    template, _ = build_template(source)
+    reg, note = jr.train_for_template(source, template)
+    print("\n" + note)
+    samples = {sex: sample_population(source, SAMPLE_COUNT, sex, seed, template=template)
+               for sex, seed in SAMPLE_SEEDS.items()}
+    return source, template, reg, samples
+
+
+def test_joints_follow_the_body_on_the_sample_sets(makehuman):
+    """Item 2: decomposed joints vs MakeHuman's rig rules over every weighted joint."""
+    _, template, reg, samples = makehuman
+    assert reg is not None
+    rigged = bvm.attach_regressor(template, reg)
+    errors = []
+    for sex, bodies in samples.items():
+        joints = bvm.joint_positions(rigged, bvm.decompose(rigged, bodies.points))
+        errors.append(np.linalg.norm(joints - bodies.reference_joints, axis=-1))
+    errors = np.concatenate(errors)  # (120, m)
+    acc = jr.accuracy(template, errors)
+    names = list(template.rig.joint_names)
+    print(f"\njoint accuracy, {len(errors)} sample bodies x {int(bvm.weighted_joints(template).sum())} weighted"
+          f" joints: {jr.format_accuracy(acc)}")
+    worst = sorted(acc["per_joint"].items(), key=lambda kv: -kv[1][2])[:5]
+    print("  worst joints (mean / p95 / worst mm): "
+          + "; ".join(f"{n} {1e3 * a:.2f}/{1e3 * b:.2f}/{1e3 * c:.2f}" for n, (a, b, c) in worst))
+    assert acc["mean"] <= 2e-3
+    assert acc["p95"] <= 6e-3
+    assert acc["worst"] <= 15e-3, f"worst joint {acc['worst_joint']}"
+    assert acc["worst_joint"] in names
+    # The unweighted joint(s) are excluded from the statistic, not forgotten.
+    assert errors.shape[1] == len(names)
+
+
+def test_plain_least_squares_does_not_place_joints(makehuman):
+    """Why the regressor exists: the skinning fit alone leaves joints far from the rig rules."""
+    _, template, _, samples = makehuman
+    bodies = samples["female"]
+    joints = bvm.joint_positions(template, bvm.decompose(template, bodies.points))
+    acc = jr.accuracy(template, np.linalg.norm(joints - bodies.reference_joints, axis=-1))
+    print(f"\nwithout regressor (women): {jr.format_accuracy(acc)}")
+    assert acc["worst"] > 15e-3
+
+
+def test_regressor_reproduces_the_template_joints(makehuman):
+    """On the template itself (the default human) the regressor gives the bind centres."""
+    _, template, reg, _ = makehuman
+    err = np.linalg.norm(reg(template.points) - template.rig.bind_positions, axis=1)
+    w = bvm.weighted_joints(template)
+    assert err[w].max() < 5e-3
