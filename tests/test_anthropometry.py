@@ -286,3 +286,16 @@ def test_body_errors_name_the_body(mh):
         measure(flat, c, f, "female", names=["scan_7"])
     with pytest.raises(TopologyError, match="face_vertex_indices"):
         measure(p, c, np.asarray(f) + 20000, "female")
+
+
+def test_population_sample_sets_span_the_fat_ranges():
+    from usdbody.makehuman import MakeHumanSource
+    from usdbody.makehuman_population import sample_population
+
+    src = MakeHumanSource(_makehuman_root(True))
+    mesh = src.base_mesh()
+    for sex, lo, hi in (("female", 20.0, 33.0), ("male", 10.0, 25.0)):
+        bodies = sample_population(src, 60, sex, 0)
+        fat = measure(bodies.points, mesh.face_vertex_counts, mesh.face_vertex_indices, bodies.sexes,
+                      names=bodies.names).fat_percent
+        assert fat.min() <= lo and fat.max() >= hi, (sex, fat.min(), fat.max())
