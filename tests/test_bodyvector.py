@@ -245,3 +245,82 @@ def test_errors_name_the_problem():
         bvm.decompose(zero, tpl.points)
     with pytest.raises(InputError, match="joints must have shape"):
         bvm.rebind(tpl, tpl.points, np.zeros((3, 3)))
+
+
+# --------------------------------------------------------------------------- MakeHuman bodies
+
+SAMPLE_SEEDS = {"female": 1001, "male": 2002}  # the population command's documented sample sets
+
+
+def _makehuman_root():
+    for root in (REPO / "sample_assets" / "makehuman", REPO.parent / "shared" / "makehuman"):
+        if (root / "targets" / "target.json").is_file() and (root / "targets" / "macrodetails").is_dir():
+            return root
+    return None
+
+
+@pytest.fixture(scope="module")
+def mh():
+    """Template (with a regressor from 60 wide-range training bodies, seed 9500), sample sets."""
+    root = _makehuman_root()
+    if root is None:
+        pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
+    from usdbody import jointregressor as jr
+    from usdbody.makehuman import MakeHumanSource, build_template
+    from usdbody.makehuman_population import sample_population
+
+    source = MakeHumanSource(root)
+    template, _ = build_template(source)
+    train = jr.wide_bodies(source, template, 60, seed=9500)
+    rigged = jr.attach_regressor(template, jr.fit_joint_regressor(template, train))
+    points = np.concatenate([sample_population(source, 60, sex, seed, template=template).points
+                             for sex, seed in SAMPLE_SEEDS.items()])
+    return template, rigged, points
+
+
+@pytest.mark.parametrize("with_regressor", [True, False])
+def test_reconstruction_exact_on_sample_sets(mh, with_regressor):
+    template, rigged, points = mh
+    tpl = rigged if with_regressor else template
+    bv = bvm.decompose(tpl, points)
+    assert bv.translations.shape == (120, 53, 3) and bv.displacements.shape == (120, 13380, 3)
+    err = np.abs(bvm.reconstruct(tpl, bv) - points).max()
+    print(f"\nreconstruction, 120 bodies, regressor={with_regressor}: max |error| {err:.2e} m")
+    assert err < 1e-6
+    # J is a real approximation, not everything pushed into D: the skeleton component
+    # explains most of the bodies' deviation from the template.
+    dev = np.linalg.norm(points - template.points, axis=-1).mean()
+    rest = np.linalg.norm(bv.displacements, axis=-1).mean()
+    print(f"  mean |q - template| {1e3 * dev:.1f} mm, mean |D| {1e3 * rest:.1f} mm")
+    assert rest < 0.5 * dev
+
+
+def test_rig_body_on_a_makehuman_body(mh):
+    _, rigged, points = mh
+    q = points[7]
+    body = bvm.rig_body(rigged, q, name="Body07")
+    assert np.abs(skin_pose(body, body.rig.rest_transforms) - q).max() < 1e-9
+    assert np.allclose(body.rig.bind_positions, rigged.joint_regressor(q))
+    assert body.joint_regressor is rigged.joint_regressor
+    # Bending the left elbow moves the left hand and leaves the right foot alone.
+    names = list(body.rig.joint_names)
+    pose = body.rig.rest_transforms.copy()
+    c, s = np.cos(0.8), np.sin(0.8)
+    r = np.eye(4)
+    r[:3, :3] = [[c, s, 0], [-s, c, 0], [0, 0, 1]]
+    j = names.index("lowerarm_l")
+    pose[j] = r @ pose[j]
+    moved = np.linalg.norm(skin_pose(body, pose) - q, axis=1)
+    hand = (body.joint_indices == names.index("hand_l")) & (body.joint_weights > 0.9)
+    foot = (body.joint_indices == names.index("foot_r")) & (body.joint_weights > 0.9)
+    assert moved[hand.any(1)].min() > 0.05 and moved[foot.any(1)].max() < 1e-12
+
+
+def test_makehuman_errors(mh):
+    template, rigged, points = mh
+    with pytest.raises(TopologyError, match="13379 vertices but template 'Template' has 13380"):
+        bvm.decompose(rigged, points[0, :-1])
+    bad = points[:3].copy()
+    bad[2, 100] = np.nan
+    with pytest.raises(InputError, match="vertex 100 of body 2"):
+        bvm.decompose(rigged, bad)
