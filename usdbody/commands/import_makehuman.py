@@ -51,11 +51,8 @@ def run(args) -> int:
 
 def _with_regressor(source, template):
     """Learn the joint regressor when the source has the targets it needs; say what happened."""
-    try:
-        from ..bodyvector import attach_regressor
-        from ..jointregressor import train_for_template
-    except ImportError:
-        return template, "no joint regressor (not available in this build)"
+    from ..jointregressor import attach_regressor, train_for_template
+
     regressor, note = train_for_template(source, template)
     if regressor is None:
         warnings.warn(f"{source.root}: {note}; joints will follow the skinning fit only")
