@@ -299,3 +299,15 @@ def test_population_sample_sets_span_the_fat_ranges():
         fat = measure(bodies.points, mesh.face_vertex_counts, mesh.face_vertex_indices, bodies.sexes,
                       names=bodies.names).fat_percent
         assert fat.min() <= lo and fat.max() >= hi, (sex, fat.min(), fat.max())
+
+
+def test_loop_running_into_an_excluded_part_is_flagged_open():
+    from usdbody.anthropometry import _cut, _region_mesh
+
+    pts, c, f = tube(ellipse(0.1, 0.1, 64), np.linspace(-0.1, 0.1, 11))
+    # Exclude a flank of the tube's upper half, as an arm is excluded at the armpit.
+    region = np.nonzero(~((pts[:, 0] > 0.05) & (pts[:, 1] > 0.0)))[0]
+    sec = _cut(pts[None], _region_mesh(c, f, region), np.array([[0.0, 1.0, 0.0]]),
+               np.array([[-0.05, 0.05]]), np.zeros((1, 2, 3)))
+    assert sec.open.tolist() == [[False, True]]
+    assert sec.perimeter[0, 1] < sec.perimeter[0, 0]

@@ -137,8 +137,11 @@ def main(root: str, out: str) -> None:
         g("hip", "Hip girth: the largest horizontal girth around the buttocks, between just above "
           "the crotch and 60 % of the way up to the navel; arms and hands excluded.",
           "trunk_legs", CROTCH, NAVEL, (0.05, 0.6), 12, "max", seed=hip_band),
-        g("chest", "Chest/bust girth: horizontal, at the level of the bust points (nipples); arms "
-          "excluded.", "trunk_legs", NIPPLES, NIPPLES, seed=chest_band),
+        g("chest", "Chest/bust girth: the largest horizontal torso girth from the level of the bust "
+          "points (nipples) down to a third of the way to the lowest rib, sampled every ~1 cm; arms "
+          "excluded, and levels where the plane runs into an armpit are skipped (the tape passes "
+          "under the armpits).", "trunk_legs", NIPPLES, lowest_rib, (0.0, 1.0 / 3.0), 5, "max",
+          seed=chest_band),
         g("thigh", "Left upper-thigh girth: the largest horizontal girth of the left thigh just "
           "below the crotch, 10-25 % of the way from the crotch to the knee (above 10 % the plane "
           "can still pass through the crotch of heavy bodies and take both legs).",

@@ -305,11 +305,13 @@ def _plane_basis(normals):
 
 @dataclass(frozen=True)
 class _Sections:
-    """perimeter, area : (B, K) convex-hull perimeter and area (m, m^2); n_points : (B, K) int."""
+    """perimeter, area : (B, K) convex-hull perimeter and area (m, m^2); n_points : (B, K) int;
+    open : (B, K) bool, the kept loop ends at the region's boundary (the plane meets an excluded part)."""
 
     perimeter: np.ndarray
     area: np.ndarray
     n_points: np.ndarray
+    open: np.ndarray
 
 
 def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
@@ -348,6 +350,7 @@ def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
     group = b_i * n_k + k_i
     n_groups = n_b * n_k
 
+    group_open = np.zeros(n_groups, bool)
     if select_all:
         chosen = np.ones(b_i.size, bool)
     else:
@@ -376,6 +379,12 @@ def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
         picked = np.zeros(n_comp, bool)
         picked[order[first]] = True
         chosen = picked[label]
+        # Inside the region every crossed edge joins two segments; a chain end means the loop
+        # runs into polygons outside the region.
+        degree = np.bincount(s0, minlength=n_nodes) + np.bincount(s1, minlength=n_nodes)
+        comp_open = np.zeros(n_comp, bool)
+        comp_open[label[degree == 1]] = True
+        group_open[comp_group[picked]] = comp_open[picked]
 
     perimeter = np.zeros(n_groups)
     area = np.zeros(n_groups)
@@ -391,7 +400,8 @@ def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
             continue  # collinear or coincident points: a section of zero area
         perimeter[g], area[g] = hull.area, hull.volume  # in 2-D qhull's "area" is the perimeter
     shape = (n_b, n_k)
-    return _Sections(perimeter.reshape(shape), area.reshape(shape), n_points.reshape(shape))
+    return _Sections(perimeter.reshape(shape), area.reshape(shape), n_points.reshape(shape),
+                     group_open.reshape(shape))
 
 
 def girth(points, counts, indices, plane_point, plane_normal, region=None, seed=None) -> float:
@@ -609,8 +619,12 @@ def _measure_girth(points, counts, indices, lm: GirthLandmark, regions, names) -
             f"{int(sec.n_points[i, k])} points) encloses {sec.area[i, k]:.3g} m^2; expected a closed "
             f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
         )
-    pick = np.min if lm.pick == "min" else np.max
-    return pick(sec.perimeter, axis=1)
+    # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
+    # of this part; they count only when no level of the search is closed.
+    usable = ~sec.open | ~np.any(~sec.open, axis=1, keepdims=True)
+    if lm.pick == "min":
+        return np.where(usable, sec.perimeter, np.inf).min(axis=1)
+    return np.where(usable, sec.perimeter, -np.inf).max(axis=1)
 
 
 def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=None) -> Measurements:
