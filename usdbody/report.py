@@ -60,3 +60,247 @@ def write_csv(path, header, rows) -> Path:
         w.writerow([repr(float(v)) if isinstance(v, float) or hasattr(v, "dtype") and v.dtype.kind == "f" else v
                     for v in row])
     return write_text_atomic(path, buf.getvalue())
+
+
+# --- model report (`usdbody report`): the paper's Tables 1-2 as CSV, plus a Markdown summary -------
+
+SIGNIFICANCE = 0.05
+TOP_TERMS = 15
+SKELETON_KINDS = ("translations", "scales")  # the paper's Table 1; "displacements" is Table 2
+
+
+def write_bytes_atomic(path, data: bytes) -> Path:
+    """Write bytes to ``path`` through a temp file and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def split_response(name: str) -> tuple:
+    """``"scale_x:3"`` -> ``("scale_x", 3)``."""
+    group, _, index = name.rpartition(":")
+    return group, int(index)
+
+
+def calibration_table(model) -> tuple:
+    """(header, rows): ``name``, each regression parameter's measured value, ``weight``, one row per body.
+
+    Calibration fields that are not regression parameters follow ``weight`` (they are what the
+    calibration balanced).  Values are the model's float64 arrays, unrounded.
+    """
+    params = list(model.parameter_names)
+    extra = []
+    if model.calibration_ is not None:
+        for con in model.calibration_.constraints:
+            for f in (con.response, *con.regressors):
+                if f not in params and f not in extra:
+                    extra.append(f)
+    header = ["name", *params, "weight", *extra]
+    rows = [[name, *(model.measurements_[p][i] for p in params), model.weights_[i],
+             *(model.measurements_[f][i] for f in extra)] for i, name in enumerate(model.body_names_)]
+    return header, rows
+
+
+def coefficients_table(model) -> tuple:
+    """(header, rows): ``name`` then ``<group>:<index>`` per PCA component; coefficients_ (n, K) by row."""
+    names = list(model.pca_.coefficient_names_)
+    return ["name", *names], [[b, *model.coefficients_[i]] for i, b in enumerate(model.body_names_)]
+
+
+def regression_table(model) -> tuple:
+    """(header, rows): one row per PCA component of regression_ (K rows).
+
+    Columns ``group, component, n, r2, f_ratio, f_p_value, intercept, intercept_se``, then
+    ``<param>, <param>_se, <param>_t, <param>_p`` per parameter.
+    """
+    r = model.regression_
+    header = ["group", "component", "n", "r2", "f_ratio", "f_p_value", "intercept", "intercept_se"]
+    for p in r.param_names:
+        header += [p, f"{p}_se", f"{p}_t", f"{p}_p"]
+    rows = []
+    for i, name in enumerate(r.response_names):
+        group, index = split_response(name)
+        row = [group, index, int(r.n), r.r2[i], r.f_ratio[i], r.f_p_value[i], r.coef[i, 0], r.se[i, 0]]
+        for j in range(1, r.n_params + 1):
+            row += [r.coef[i, j], r.se[i, j], r.t[i, j], r.p_values[i, j]]
+        rows.append(row)
+    return header, rows
+
+
+def significant_terms(model, kinds, alpha: float = SIGNIFICANCE, top: int = TOP_TERMS) -> tuple:
+    """The slopes with p < alpha of components whose group is of one of ``kinds``, by p then name.
+
+    Returns (records, n_significant): at most ``top`` dicts (response, parameter, coef, se,
+    f = t² (the term's partial F on 1 and df_resid d.o.f.), p, r2) and how many passed in all.
+    """
+    r = model.regression_
+    kind = {g.name: g.component for g in model.pca_.groups_}
+    out = []
+    for i, name in enumerate(r.response_names):
+        if kind.get(split_response(name)[0]) not in kinds:
+            continue
+        for j, p in enumerate(r.param_names, start=1):
+            if r.p_values[i, j] < alpha:
+                out.append({"response": name, "parameter": p, "coef": float(r.coef[i, j]),
+                            "se": float(r.se[i, j]), "f": float(r.t[i, j] ** 2), "p": float(r.p_values[i, j]),
+                            "r2": float(r.r2[i]), "pruned": bool(r.pruned[i, j - 1])})
+    out.sort(key=lambda d: (d["p"], d["response"], d["parameter"]))
+    return out[:top], len(out)
+
+
+def markdown_table(header, rows, numeric=None) -> str:
+    """A GitHub Markdown table of already formatted cells; ``numeric`` (per column) right-aligns."""
+    numeric = numeric or [False] * len(header)
+    esc = lambda s: str(s).replace("|", "\\|")  # noqa: E731 - a cell must not end the row
+    lines = ["| " + " | ".join(esc(h) for h in header) + " |",
+             "|" + "|".join("---:" if n else ":---" for n in numeric) + "|"]
+    lines += ["| " + " | ".join(esc(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _g(v, digits=4) -> str:
+    return f"{v:.{digits}g}"
+
+
+def model_summary_markdown(model, model_label: str) -> list:
+    """Markdown lines: bodies, parameters, PCA groups, calibration, regression overview."""
+    import numpy as np
+
+    r, pca, cal = model.regression_, model.pca_, model.calibration_
+    sexes = sorted(set(model.sexes_))
+    counts = ", ".join(f"{model.sexes_.count(s)} {s}" for s in sexes)
+    lines = [f"# Body-shape model report: {model_label}", "",
+             f"Fitted on **{len(model.body_names_)} bodies** ({counts}); regression parameters "
+             f"{', '.join(f'`{p}`' for p in model.parameter_names)}; template checksum "
+             f"`{model.template_checksum_}`.", "", "## Parameters", "",
+             "Sample range of the measured values; mean and SD weighted by the calibration weights.", ""]
+    lines.append(markdown_table(
+        ["parameter", "unit", "minimum", "maximum", "weighted mean", "weighted SD"],
+        [[f"`{p.name}`", p.unit, _g(p.minimum, 5), _g(p.maximum, 5), _g(p.mean, 5), _g(p.std, 4)]
+         for p in model.parameters_], [False, False, True, True, True, True]))
+    total = sum(pca.n_components_.values())
+    lines += ["", "## PCA components", "",
+              f"{total} components in {len(pca.groups_)} groups, chosen for {100 * model.variance:g} % explained "
+              f"variance per group" + (f" (at most {model.max_components})" if model.max_components else "") + ".", ""]
+    lines.append(markdown_table(
+        ["group", "body-vector part", "axis", "features", "components", "explained variance"],
+        [[f"`{g.name}`", g.component, "xyz"[g.axis] if g.axis is not None else "all", pca.n_features_[g.name],
+          pca.n_components_[g.name], f"{100 * float(np.sum(pca.explained_variance_ratio_[g.name])):.2f} %"]
+         for g in pca.groups_], [False, False, False, True, True, True]))
+    lines += ["", "## Calibration", ""]
+    if cal is None:
+        lines.append("No calibration: every body has weight 1 (the regressions are ordinary least squares).")
+    else:
+        w = cal.weights
+        lines.append(f"Deville-Särndal calibration (quadratic distance) of {w.size} weights"
+                     + (f", bounded to [{cal.bounds[0]:g}, {cal.bounds[1]:g}]" if cal.bounds else ", unbounded")
+                     + f": weights {w.min():.4f} to {w.max():.4f} (mean {w.mean():.6f}), "
+                     f"**{cal.n_negative} negative**."
+                     + (" With negative weights the estimates still solve the weighted normal equations, but "
+                        "the standard errors, F and p-values below lose their distributional meaning; a "
+                        "bounded calibration (`usdbody fit --bounds 0.1 10`) avoids them." if cal.n_negative else ""))
+        lines.append("")
+        rows = []
+        for con, a, before, after in zip(cal.constraints, cal.intercepts, cal.coefficients_before,
+                                         cal.coefficients_after):
+            for j, name in enumerate(con.regressors):
+                rows.append([f"`{con}`", f"`{con.response}` on `{name}`", _g(con.coefficients[j]),
+                             _g(before[j + 1], 6), _g(after[j + 1], 3), _g(a, 6)])
+        lines.append(markdown_table(["constraint", "regression", "target slope", "slope before (uniform)",
+                                     "slope after (calibrated)", "intercept"], rows,
+                                    [False, False, True, True, True, True]))
+    n_sig = int(np.sum(r.f_p_value < SIGNIFICANCE))
+    lines += ["", "## Regression", "",
+              f"Weighted least squares of each of the {r.n_responses} PCA coefficients on "
+              f"{', '.join(f'`{p}`' for p in r.param_names)} with an intercept: n = {r.n}, "
+              f"{r.df_resid} residual degrees of freedom. R² median {np.median(r.r2):.3f} "
+              f"(max {np.max(r.r2):.3f}); {n_sig} of {r.n_responses} components have an overall F test "
+              f"p < {SIGNIFICANCE:g}."
+              + (f" Slopes with p > {r.alpha:g} are set to 0 in the model (pruned: {int(r.pruned.sum())})."
+                 if r.alpha is not None else "")]
+    return lines
+
+
+def significant_markdown(model) -> list:
+    """Markdown lines: the paper's Tables 1 (skeleton) and 2 (displacements) from the model."""
+    lines = []
+    for title, kinds in (("Table 1: skeleton components (joint translations and scales)", SKELETON_KINDS),
+                         ("Table 2: displacement components", ("displacements",))):
+        recs, n_all = significant_terms(model, kinds)
+        lines += ["", f"### {title}", ""]
+        if not recs:
+            lines.append(f"No slope has p < {SIGNIFICANCE:g}.")
+            continue
+        lines.append(f"{n_all} slopes have p < {SIGNIFICANCE:g}" +
+                     (f"; the {len(recs)} smallest p are shown." if n_all > len(recs) else "; all are shown."))
+        lines.append("")
+        lines.append(markdown_table(
+            ["component", "parameter", "coefficient", "standard error", "F = t²", "p-value", "R² (all parameters)"],
+            [[f"`{d['response']}`", f"`{d['parameter']}`", _g(d["coef"], 6) + (" (pruned)" if d["pruned"] else ""),
+              _g(d["se"], 5), _g(d["f"], 6), _g(d["p"], 3), f"{d['r2']:.3f}"] for d in recs],
+            [False, False, True, True, True, True, True]))
+    return lines
+
+
+FILE_DESCRIPTIONS = {
+    "calibration.csv": "One row per example body: its name, its measured value of each regression parameter and "
+                       "its calibration weight (the sample weights of every regression).",
+    "coefficients.csv": "One row per example body: its PCA coefficient for every component, column "
+                        "`<group>:<index>` (the regressions' responses).",
+    "regression.csv": "One row per PCA component: the weighted fit's n, R², overall F and its p-value, then "
+                      "the intercept and each parameter's coefficient with standard error, t and p-value "
+                      "(the paper's Tables 1-2, unabridged).",
+}
+
+
+def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> dict:
+    """Write report.md, calibration.csv, coefficients.csv, regression.csv and the figures into ``out_dir``.
+
+    out_dir must be an existing folder.  report.md is written last, so it only exists once every
+    file it names does.  Returns {"files": [names written], "figures": [(name, description)],
+    "skipped": [(name, reason)]}.
+    """
+    out_dir = Path(out_dir)
+    write_csv(out_dir / "calibration.csv", *calibration_table(model))
+    write_csv(out_dir / "coefficients.csv", *coefficients_table(model))
+    write_csv(out_dir / "regression.csv", *regression_table(model))
+    if plots:
+        from .plots import write_figures
+
+        figures, skipped = write_figures(model, out_dir)
+    else:
+        figures, skipped = [], []
+    lines = model_summary_markdown(model, model_label) + significant_markdown(model)
+    lines += ["", "In both tables F = t² is the term's partial F test (1 and "
+              f"{model.regression_.df_resid} d.o.f.), which for a one-parameter regression, as in the paper, is "
+              "the regression's F-ratio; R² is that of the component's fit on all parameters.", "",
+              "## Figures", ""]
+    for name, text in figures:
+        lines += [f"![{name}]({name})", "", f"`{name}`: {text}", ""]
+    if not figures:
+        lines += ["No figures were drawn.", ""]
+    for name, reason in skipped:
+        lines.append(f"- skipped `{name}`: {reason}.")
+    if skipped:
+        lines.append("")
+    lines += ["## Files", ""]
+    for name in ("calibration.csv", "coefficients.csv", "regression.csv"):
+        lines.append(f"- [`{name}`]({name}): {FILE_DESCRIPTIONS[name]}")
+    for name, _ in figures:
+        lines.append(f"- [`{name}`]({name}): PNG of the figure of that name above.")
+    lines += ["", "Floats in the CSV files are written at full precision (Python `repr`, which reads back to "
+              "the same float64)."]
+    write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
+    files = ["calibration.csv", "coefficients.csv", "regression.csv", *(n for n, _ in figures), "report.md"]
+    return {"files": files, "figures": figures, "skipped": skipped}
