@@ -186,8 +186,15 @@ def test_bad_arguments(source):
         sample_population(source, 2, "female", seed=0, skew=1.5)
 
 
-def test_subset_is_refused_for_populations():
+def test_source_without_body_targets_is_refused(tmp_path):
     if not (SUBSET / "3dobjs" / "base.obj").is_file():
         pytest.skip(f"no vendored subset at {SUBSET}")
+    import shutil
+
+    # A folder with only what the default human needs (no height/weight or region targets).
+    lean = tmp_path / "mh"
+    shutil.copytree(SUBSET, lean, ignore=shutil.ignore_patterns("height", "proportions", "arms", "breast", "buttocks",
+                                                                 "hip", "legs", "neck", "pelvis", "stomach", "torso",
+                                                                 "target.json", "universal-*-m*weight*", "*-old*"))
     with pytest.raises(SourceError, match="full MakeHuman targets"):
-        sample_population(MakeHumanSource(SUBSET), 2, "female", seed=0)
+        sample_population(MakeHumanSource(lean), 2, "female", seed=0)
