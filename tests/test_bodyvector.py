@@ -324,3 +324,12 @@ def test_makehuman_errors(mh):
     bad[2, 100] = np.nan
     with pytest.raises(InputError, match="vertex 100 of body 2"):
         bvm.decompose(rigged, bad)
+
+
+def test_template_decomposes_to_identity_with_makehuman_regressor(mh):
+    """The anchored regressor gives the bind centres on the template, so B(template) ~ identity."""
+    _, rigged, _ = mh
+    bv = bvm.decompose(rigged, rigged.points)
+    assert np.abs(bv.translations).max() < 1e-4
+    assert np.abs(bv.scales - 1).max() < 1e-3
+    assert np.abs(bv.displacements).max() < 1e-4

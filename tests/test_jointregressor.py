@@ -54,7 +54,7 @@ def _toy(seed=0, n=400, m=5, b=60):
 
 def test_fit_recovers_an_exact_affine_map():
     tpl, bodies, true = _toy()
-    reg = jr.fit_joint_regressor(tpl, bodies, n_support=60, ridge=0.0)
+    reg = jr.fit_joint_regressor(tpl, bodies, n_support=60, ridge=0.0, anchor=0.0)
     assert np.allclose(reg.weights.sum(1), 1.0, atol=1e-12)
     # Held-out bodies from the same linear family: predictions match the true map.
     _, test, _ = _toy(seed=0, b=80)
@@ -70,7 +70,7 @@ def test_dual_and_primal_forms_agree():
     few = BodySet(bodies.names, bodies.sexes, bodies.points, (), bodies.reference_joints
                   + np.random.default_rng(1).normal(scale=1e-3, size=bodies.reference_joints.shape))
     for k in (30, 50):
-        reg = jr.fit_joint_regressor(tpl, few, n_support=k, ridge=1e-4)
+        reg = jr.fit_joint_regressor(tpl, few, n_support=k, ridge=1e-4, anchor=0.0)
         # Check the optimality of the constrained ridge problem directly (KKT system).
         for j in range(tpl.n_joints):
             x = few.points[:, reg.indices[j], :].transpose(0, 2, 1).reshape(-1, k)
@@ -79,6 +79,17 @@ def test_dual_and_primal_forms_agree():
             kkt = np.block([[x.T @ x + lam * np.eye(k), np.ones((k, 1))], [np.ones((1, k)), np.zeros((1, 1))]])
             w = np.linalg.solve(kkt, np.append(x.T @ y, 1.0))[:k]
             assert np.allclose(reg.weights[j], w, atol=1e-9), (k, j)
+
+
+def test_anchor_reproduces_the_template_centres():
+    tpl, bodies, true = _toy()
+    # Toy bind centres are arbitrary points, not true(template): the anchor pulls the
+    # map through them while the bodies keep it close to the true map elsewhere.
+    free = jr.fit_joint_regressor(tpl, bodies, n_support=60, ridge=1e-6, anchor=0.0)
+    anchored = jr.fit_joint_regressor(tpl, bodies, n_support=60, ridge=1e-6)
+    c = tpl.rig.bind_positions
+    assert np.abs(free(tpl.points) - c).max() > 0.1
+    assert np.abs(anchored(tpl.points) - c).max() < 5e-3  # 1e-3 of a 1 m conflict
 
 
 def test_regressor_is_affine_invariant_and_deterministic():
@@ -170,4 +181,4 @@ def test_regressor_reproduces_the_template_joints(makehuman):
     _, template, reg, _ = makehuman
     err = np.linalg.norm(reg(template.points) - template.rig.bind_positions, axis=1)
     w = bvm.weighted_joints(template)
-    assert err[w].max() < 5e-3
+    assert err[w].max() < 0.1e-3

@@ -17,7 +17,8 @@ with ``X_b`` (K, 3) the support points of body b and ``y_b`` (3,) its reference 
 ``ridge`` (m^2) is the variance of independent vertex noise the map should tolerate:
 the expected squared error that such noise adds is ``3 * ridge * |w|^2`` per body, so
 the penalty trades exactness on clean MakeHuman meshes for robustness on noisy ones
-(default: 0.5 mm noise). Writing ``w = 1/K + v`` with ``1^T v = 0`` makes the
+(default: 0.5 mm noise). The template itself joins the training set with a large
+weight (``anchor``), so the regressor gives the bind centres on the template. Writing ``w = 1/K + v`` with ``1^T v = 0`` makes the
 constraint implicit once every ``X_b`` is centred on its own mean, and the problem is
 solved in whichever of its primal (K unknowns) or dual (3b unknowns) forms is smaller.
 
@@ -38,6 +39,7 @@ from .types import BodySet, JointRegressor, Template
 
 DEFAULT_SUPPORT = 1000
 DEFAULT_RIDGE = 0.5e-3**2  # (0.5 mm)^2 of vertex noise
+DEFAULT_ANCHOR = 1e4  # weight of the template itself as a training body
 
 # Training set of train_for_template (seeds >= 9000: the sample sets use lower seeds).
 TRAIN_SEED = 9000
@@ -59,6 +61,7 @@ __all__ = [
     "train_for_template",
     "DEFAULT_SUPPORT",
     "DEFAULT_RIDGE",
+    "DEFAULT_ANCHOR",
 ]
 
 
@@ -86,7 +89,8 @@ def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
 
 
 def fit_joint_regressor(
-    template: Template, bodies: BodySet, n_support: int = DEFAULT_SUPPORT, ridge: float = DEFAULT_RIDGE
+    template: Template, bodies: BodySet, n_support: int = DEFAULT_SUPPORT, ridge: float = DEFAULT_RIDGE,
+    anchor: float = DEFAULT_ANCHOR,
 ) -> JointRegressor:
     """Learn a sparse affine regressor from bodies with known joint centres.
 
@@ -95,6 +99,10 @@ def fit_joint_regressor(
         (the template's geomBindTransform is ignored: MakeHuman templates have identity).
     n_support : int, K, vertices per joint (the K nearest to the joint's bind centre).
     ridge : float, m^2, vertex-noise variance the map should tolerate (module docstring).
+    anchor : float >= 0, weight of the template itself (rest points -> bind centres) as one
+        more training body; the default makes the regressor reproduce the bind centres on
+        the template to well under a millimetre, so that the template decomposes to the
+        identity body vector (T = 0, s = 1, D = 0). 0 disables.
 
     Returns JointRegressor with indices (m, K) int32 and weights (m, K) float64, rows
     summing to 1. Deterministic.
@@ -106,19 +114,31 @@ def fit_joint_regressor(
         raise InputError(f"n_support={n_support!r}, expected 1..{n}")
     if not (np.isfinite(ridge) and ridge >= 0):
         raise InputError(f"ridge={ridge!r}, expected a non-negative number")
+    if not (np.isfinite(anchor) and anchor >= 0):
+        raise InputError(f"anchor={anchor!r}, expected a non-negative number")
     lam = 3.0 * b * float(ridge)
     centres = template.rig.bind_positions
+    # Training rows: the bodies, then (if anchored) the template with weight sqrt(anchor)
+    # on its rows, i.e. `anchor` on its squared residual.
+    pts, ref = bodies.points, bodies.reference_joints
+    row_w = np.ones(b)
+    if anchor > 0:
+        pts = np.concatenate([pts, template.points[None]])
+        ref = np.concatenate([ref, centres[None]])
+        row_w = np.append(row_w, np.sqrt(float(anchor)))
+    b_rows = len(row_w)
     indices = np.empty((m, k), dtype=np.int64)
     weights = np.empty((m, k))
     for j in range(m):  # a loop over joints (tens); each fit is one small dense solve
         dist = np.linalg.norm(template.points - centres[j], axis=1)
         sup = np.argsort(dist, kind="stable")[:k]
-        x = bodies.points[:, sup, :]  # (b, K, 3)
+        x = pts[:, sup, :]  # (b, K, 3)
         mean = x.mean(axis=1)  # (b, 3)
-        # xc[(b, c), k] = x[b, k, c] - mean[b, c]: rows are one coordinate of one body.
-        xc = (x - mean[:, None, :]).transpose(0, 2, 1).reshape(3 * b, k)
-        y = (bodies.reference_joints[:, j, :] - mean).reshape(3 * b)
-        if k <= 3 * b:
+        # xc[(b, c), k] = r_b (x[b, k, c] - mean[b, c]): rows are one coordinate of one body,
+        # weighted by the body's row weight r_b.
+        xc = ((x - mean[:, None, :]) * row_w[:, None, None]).transpose(0, 2, 1).reshape(3 * b_rows, k)
+        y = ((ref[:, j, :] - mean) * row_w[:, None]).reshape(3 * b_rows)
+        if k <= 3 * b_rows:
             # Primal: (xc^T xc + lam I) v = xc^T y; v is orthogonal to 1 because the
             # rows of xc are centred (xc 1 = 0), or projected below when lam = 0.
             v = _spd_solve(xc.T @ xc, lam, xc.T @ y)
