@@ -261,7 +261,7 @@ def _makehuman_root():
 
 @pytest.fixture(scope="module")
 def mh():
-    """Template (with a regressor from 60 wide-range training bodies, seed 9500), sample sets."""
+    """Template (with a regressor from 40 wide-range training bodies, seed 9500), sample sets."""
     root = _makehuman_root()
     if root is None:
         pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
@@ -271,7 +271,7 @@ def mh():
 
     source = MakeHumanSource(root)
     template, _ = build_template(source)
-    train = jr.wide_bodies(source, template, 60, seed=9500)
+    train = jr.wide_bodies(source, template, 40, seed=9500)
     rigged = jr.attach_regressor(template, jr.fit_joint_regressor(template, train))
     points = np.concatenate([sample_population(source, 60, sex, seed, template=template).points
                              for sex, seed in SAMPLE_SEEDS.items()])
