@@ -78,3 +78,35 @@ def random_pose(rig: Rig, rng: np.random.Generator, amount: float = 0.6) -> np.n
         r[3, :3] = rng.normal(scale=0.01, size=3)
         local[j] = r @ local[j]
     return local
+
+
+@pytest.fixture(scope="session")
+def sample_template():
+    from usdbody.usdio import skel as skel_io
+
+    return skel_io.read_template(SAMPLE / "template.usda")
+
+
+@pytest.fixture(scope="session")
+def female_set(sample_template):
+    from usdbody.usdio import examples as examples_io
+
+    return examples_io.read_examples(SAMPLE / "examples_female.usdc", sample_template)
+
+
+@pytest.fixture(scope="session")
+def female_model_path(tmp_path_factory):
+    """The female model fitted by the CLI (default calibration), written as USD once per session."""
+    from usdbody.cli import main
+
+    out = tmp_path_factory.mktemp("model") / "female.usdc"
+    assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples",
+                 str(SAMPLE / "examples_female.usdc"), "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def female_model(female_model_path):
+    from usdbody.usdio.model import read_model
+
+    return read_model(female_model_path)[0]

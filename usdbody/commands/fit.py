@@ -30,6 +30,7 @@ def add_arguments(p):
     p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
     p.add_argument("--max-components", type=int, default=25, help="PCA components per group cap (default 25)")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
 
 
@@ -49,8 +50,11 @@ def run(args) -> int:
     out = check_output_path(args.out)
     t0 = time.perf_counter()
 
+    show = args.progress or sys.stderr.isatty()
+
     def progress(step):
-        print(f"  [{time.perf_counter() - t0:5.1f} s] {step}", file=sys.stderr, flush=True)
+        if show:
+            print(f"  [{time.perf_counter() - t0:5.1f} s] {step}", file=sys.stderr, flush=True)
 
     progress("reading")
     template = skel_io.read_template(args.template)
