@@ -1,0 +1,234 @@
+"""``usdbody preview``: a shaded front/side PNG of bodies or variants, side by side at one scale, headless."""
+
+from __future__ import annotations
+
+NAME = "preview"
+HELP = "render bodies or every variant front and side, shaded, side by side, to a PNG (no GPU)"
+DESCRIPTION = """Draw bodies front and side with a headless z-buffer renderer: every body or variant in
+its own column at the same scale, feet on one ground line, labelled with its name and, for a
+variant asset, the measured parameters recorded with each variant (BodyShapeAPI).
+
+FILE is a template or rigged asset, a variant asset (by default EVERY variant of its bodyShape
+variant set, the file's selected one first, then by name; --variant NAME for one), or a
+correspondence set (every body, at most 12, or --body NAME).
+
+--frame T poses a rigged body at time code T with its bound SkelAnimation, skinned by UsdSkel
+itself; without it the rest (dress-pose) shape is drawn. --joints draws the skeleton on top:
+the joints at that frame, or the bind pose (for a correspondence set, its reference joints).
+
+examples:
+  usdbody preview female_007_shapes.usda --out shapes.png
+  usdbody preview female_007_walk.usda --variant heavy --frame 12 --joints --out heavy_12.png
+  usdbody preview sample_assets/examples_female.usdc --body female_007 --out female_007.png"""
+
+MAX_SET_BODIES = 12  # of a correspondence set, so a preview of 60 bodies stays legible
+SHORT_LABELS = {"fat_percent": ("fat", "%", 1), "hip_waist_ratio": ("hwr", "", 2), "stature_cm": ("", "cm", 1)}
+
+
+def add_arguments(p):
+    p.add_argument("file", metavar="FILE", help="rigged asset, variant asset or correspondence set (USD)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
+    g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to draw")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("--variant", metavar="NAME", help="only this variant (default: every variant)")
+    v.add_argument("--all-variants", action="store_true", help="every variant (the default for a variant asset)")
+    p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set (default bodyShape)")
+    p.add_argument("--frame", type=float, metavar="T", help="pose at this time code with the bound SkelAnimation")
+    p.add_argument("--joints", action="store_true", help="draw the joints and bones")
+    p.add_argument("--view", choices=("both", "front", "side"), default="both", help="views to draw (default both)")
+    p.add_argument("--pixels-per-metre", type=float, default=250.0, metavar="PPM",
+                   help="scale (default 250: a 1.7 m body is 425 px tall)")
+    p.add_argument("--out", required=True, metavar="PNG", help="output .png")
+
+
+def check_png_path(path):
+    """``path`` as a writable .png path; OutputError naming it otherwise."""
+    import os
+    from pathlib import Path
+
+    from ..errors import OutputError
+
+    out = Path(path)
+    if out.suffix.lower() != ".png":
+        raise OutputError(f"{out}: output must end in .png, got {out.suffix or 'no suffix'!r}")
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{out}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{out}: output folder {folder} is not writable")
+    if out.is_dir():
+        raise OutputError(f"{out}: is a folder")
+    return out
+
+
+def value_label(names, values) -> str:
+    """``"fat 38.0 %  hwr 1.45  175.0 cm"`` from parallel parameter names and values."""
+    cells = []
+    for name, v in zip(names, values):
+        short, unit, digits = SHORT_LABELS.get(name, (name[:-3] if name.endswith("_cm") else name,
+                                                      "cm" if name.endswith("_cm") else "", 2))
+        cells.append(" ".join(s for s in (short, f"{v:.{digits}f}", unit) if s))
+    return "  ".join(cells)
+
+
+def _set_bodies(stage, path, args):
+    """PreviewBody list of a correspondence set, (face counts, indices), notes."""
+    import numpy as np
+
+    from ..errors import InputError
+    from ..preview import PreviewBody
+    from ..usdio import examples as examples_io
+
+    if args.variant or args.all_variants:
+        raise InputError(f"{path}: a correspondence set has no variants")
+    if args.frame is not None:
+        raise InputError(f"{path}: a correspondence set has no skeleton animation; --frame needs a rigged asset")
+    if args.prim:
+        raise InputError(f"{path}: --prim picks a SkelRoot; in a correspondence set pick a body with --body")
+    bodies = examples_io.examples_from_stage(stage, None, [args.body] if args.body else None)
+    notes = []
+    count = len(bodies.names)
+    if count > MAX_SET_BODIES:
+        notes.append(f"showing the first {MAX_SET_BODIES} of {count} bodies; pick one with --body NAME")
+        count = MAX_SET_BODIES
+    joints = bodies.reference_joints
+    if args.joints and joints is None:
+        raise InputError(f"{path}: the correspondence set records no joints (usdbody:referenceJoints) to draw")
+    out = [PreviewBody(f"{bodies.names[i]}\n{bodies.sexes[i]}", bodies.points[i],
+                       joints[i] if args.joints else None) for i in range(count)]
+    counts, indices = examples_io.topology_from_stage(stage)
+    return out, (np.asarray(counts), np.asarray(indices)), notes
+
+
+def _posed(stage, root, time):
+    """UsdSkel's skinned points (n, 3) and joint positions (m, 3) at ``time``, in stage units.
+
+    A fresh UsdSkel.Cache every call: a cache keeps stale data across variant switches.
+    """
+    import numpy as np
+    from pxr import Usd, UsdSkel
+
+    from ..errors import InputError
+    from ..usdio.animation import usd_skinned_points
+
+    where = stage.GetRootLayer().identifier
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
+    bindings = [b for b in cache.ComputeSkelBindings(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
+                if b.GetSkinningTargets()]
+    if not bindings:
+        raise InputError(f"{where}: {root.GetPath()} has no skinned mesh for UsdSkel to pose")
+    binding = bindings[0]
+    query = cache.GetSkelQuery(binding.GetSkeleton())
+    anim = query.GetAnimQuery()
+    if not anim or not len(anim.GetJointOrder()):
+        src = UsdSkel.BindingAPI(binding.GetSkeleton().GetPrim()).GetAnimationSourceRel().GetTargets()
+        raise InputError(f"{where}: {binding.GetSkeleton().GetPath()} has no joint animation"
+                         + (f" (its animationSource {src[0]} animates no joints)" if src else "")
+                         + "; --frame needs a bound SkelAnimation with joint channels")
+    samples = list(anim.GetJointTransformTimeSamples())
+    if samples and not samples[0] <= time.GetValue() <= samples[-1]:
+        import warnings
+
+        warnings.warn(f"{where}: frame {time.GetValue():g} is outside the animation's time samples "
+                      f"[{samples[0]:g}, {samples[-1]:g}]; USD holds the nearest sample")
+    mesh_path = binding.GetSkinningTargets()[0].GetPrim().GetPath()
+    points = usd_skinned_points(stage, mesh_path, time)
+    joints = np.array(query.ComputeJointSkelTransforms(time), dtype=np.float64).reshape(-1, 4, 4)[:, 3, :3]
+    return points, joints
+
+
+def _rigged_bodies(stage, path, args):
+    """PreviewBody list of a rigged or variant asset, (face counts, indices), notes."""
+    import numpy as np
+    from pxr import Usd
+
+    from ..errors import InputError
+    from ..preview import PreviewBody
+    from ..usdio import skel as skel_io
+    from ..usdio import stage as stage_io
+    from ..usdio.bodies import variant_names
+
+    if args.body:
+        raise InputError(f"{path}: --body names a body of a correspondence set; this file is a rigged asset "
+                         f"(use --prim for a SkelRoot path)")
+    root = skel_io.find_skel_root(stage, args.prim)
+    names = variant_names(stage, root, args.variant_set)
+    if (args.variant or args.all_variants) and not names:
+        raise InputError(f"{path}: {root.GetPath()} has no variant set {args.variant_set!r}")
+    if args.variant and args.variant not in names:
+        raise InputError(f"{path}: {root.GetPath()} has no variant {args.variant!r} in {args.variant_set!r} "
+                         f"(variants: {', '.join(names)})")
+    if names and not args.variant:
+        # USD keeps variants in name order; the file's selection (modify's `original`) leads.
+        selected = root.GetVariantSets().GetVariantSet(args.variant_set).GetVariantSelection()
+        names = sorted(names, key=lambda n: (n != selected, n))
+    chosen = [args.variant] if args.variant else (names or [None])
+    k = stage_io.stage_to_metres_yup(stage)
+    param_attr = root.GetAttribute("usdBody:parameterNames")
+    params = [str(p) for p in param_attr.Get()] if param_attr and param_attr.HasAuthoredValue() else []
+    session = stage.GetSessionLayer()
+    out, topology = [], None
+    for v in chosen:
+        if v is not None:
+            # Selected in the session layer (cleared below) so the file's own selection is untouched.
+            with Usd.EditContext(stage, session):
+                root.GetVariantSets().GetVariantSet(args.variant_set).SetVariantSelection(v)
+        try:
+            t = skel_io.template_from_prim(stage, root)
+            if args.frame is not None:
+                pts, joints = _posed(stage, root, Usd.TimeCode(args.frame))
+                pts, joints = stage_io.points_to_internal(pts, k), stage_io.points_to_internal(joints, k)
+            else:
+                # Rest shape where the skinning puts it: the mesh through its geomBindTransform.
+                gb = t.geom_bind_transform
+                pts = t.points @ gb[:3, :3] + gb[3, :3]
+                joints = t.rig.bind_transforms[:, 3, :3]
+            measured = root.GetAttribute("usdBody:measuredValues")
+            values = list(measured.Get()) if measured and measured.HasAuthoredValue() else []
+        finally:
+            session.Clear()
+        label = v if v is not None else root.GetName()
+        if args.frame is not None:
+            label += f"  t={args.frame:g}"
+        if params and len(values) == len(params):
+            label += "\n" + value_label(params, values)
+        if topology is None:
+            topology = (t.face_vertex_counts, t.face_vertex_indices)
+        elif not (np.array_equal(topology[0], t.face_vertex_counts)
+                  and np.array_equal(topology[1], t.face_vertex_indices)):
+            raise InputError(f"{path}: variant {v!r} has faces that differ from variant {chosen[0]!r}")
+        out.append(PreviewBody(label, pts, joints if args.joints else None,
+                               t.rig.parents if args.joints else None))
+    return out, topology, []
+
+
+def load_preview_bodies(args):
+    """(PreviewBody list, (face_vertex_counts, face_vertex_indices), notes) for the command's FILE."""
+    from ..usdio import examples as examples_io
+    from ..usdio import stage as stage_io
+
+    stage = stage_io.open_stage(args.file)
+    if examples_io.is_example_set(stage):
+        return _set_bodies(stage, args.file, args)
+    return _rigged_bodies(stage, args.file, args)
+
+
+def run(args) -> int:
+    import sys
+    import time
+
+    from ..preview import render_views, write_png
+
+    t0 = time.perf_counter()
+    out = check_png_path(args.out)
+    bodies, (counts, indices), notes = load_preview_bodies(args)
+    for note in notes:
+        print(f"usdbody preview: note: {note}", file=sys.stderr)
+    views = ("front", "side") if args.view == "both" else (args.view,)
+    image = render_views(bodies, counts, indices, views=views, pixels_per_metre=args.pixels_per_metre)
+    write_png(out, image)
+    print(f"{out}: {len(bodies)} bodies x {len(views)} views, {image.shape[1]} x {image.shape[0]} px "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
