@@ -1,0 +1,55 @@
+"""``usdbody synthesize``: the average body for given parameters, rigged (the paper's reference [10])."""
+
+from __future__ import annotations
+
+NAME = "synthesize"
+HELP = "write the average body for given parameters (e.g. fat %, hip/waist, stature), rigged"
+DESCRIPTION = """Synthesize the model's average body E(x) for parameter values x: no individual
+residual, so this is "a typical person" with those measurements (the sizing-parameter synthesizer
+of Seo & Magnenat-Thalmann 2003). Parameters not given take the model's calibrated sample mean.
+The result is rigged like the template (joints where the body vector puts them).
+
+example:
+  usdbody synthesize female_model.usdc --set fat_percent=30 stature_cm=170 --out average.usda"""
+
+
+def add_arguments(p):
+    p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
+    p.add_argument("--set", nargs="+", required=True, metavar="param=value", help="parameter values")
+    p.add_argument("--name", default="Synthesized", help="SkelRoot name (default Synthesized)")
+    p.add_argument("--allow-extrapolation", action="store_true", help="accept values beyond 3 sample SDs")
+    p.add_argument("--template", metavar="T", help="template asset (default: the one the model references)")
+    p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..bodyvector import rebind
+    from ..modifier import measure_params, parse_assignments
+    from ..usdio import skel as skel_io
+    from ..usdio.stage import check_output_path, valid_identifier
+    from ..errors import ParameterError
+    from .modify import load_model_and_template
+
+    out = check_output_path(args.out)
+    if not valid_identifier(args.name):
+        raise ParameterError(f"--name {args.name!r} is not a valid USD identifier")
+    model, template, _ = load_model_and_template(args.model, args.template)
+    values = {}
+    for item in args.set:
+        values.update(parse_assignments(item, "--set"))
+    base = np.array([p.mean for p in model.parameters_])
+    x = model.parameter_vector(values, base=base, what="--set")
+    model.check_range(x, args.allow_extrapolation, what="--set")
+    shape = model.synthesize(template, x)
+    sexes = sorted(set(model.sexes_))
+    body = rebind(template, shape.points, shape.joints, name=args.name)
+    sex = sexes[0] if len(sexes) == 1 else "female"
+    measured = measure_params(model, template, shape.points, sex)
+    body = body.replace(info={"sex": sex, "synthesized": {p: float(v) for p, v in zip(model.parameter_names, x)},
+                              "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)}})
+    skel_io.write_template(body, out)
+    cells = ", ".join(f"{p}={v:.3f} (asked {t:.3f})" for p, v, t in zip(model.parameter_names, measured, x))
+    print(f"{out}: average {sex} body: {cells}")
+    return 0
