@@ -188,12 +188,15 @@ def test_landmark_errors(tmp_path):
 # ----------------------------------------------------------------------------- MakeHuman bodies
 
 
-def _makehuman_root(needs_weight_targets: bool):
-    probe = "targets/macrodetails/universal-female-young-averagemuscle-maxweight.target.gz"
+WEIGHT_TARGET = "targets/macrodetails/universal-female-young-averagemuscle-maxweight.target.gz"
+
+
+def _makehuman_root(*needed):
+    """The first MakeHuman asset folder holding base.obj and every ``needed`` file, else skip."""
     for root in (REPO / "sample_assets" / "makehuman", REPO.parent / "shared" / "makehuman"):
-        if (root / "3dobjs/base.obj").is_file() and (not needs_weight_targets or (root / probe).is_file()):
+        if all((root / rel).is_file() for rel in ("3dobjs/base.obj",) + needed):
             return root
-    pytest.skip("MakeHuman assets with the weight-slider targets not found in sample_assets/makehuman "
+    pytest.skip(f"MakeHuman assets with {', '.join(needed)} not found in sample_assets/makehuman "
                 "or ../shared/makehuman")
 
 
@@ -201,7 +204,7 @@ def _makehuman_root(needs_weight_targets: bool):
 def mh():
     from usdbody.makehuman import MakeHumanSource, Macros
 
-    src = MakeHumanSource(_makehuman_root(True))
+    src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET))
     mesh = src.base_mesh()
     n = mesh.n_body
 
@@ -292,7 +295,7 @@ def test_population_sample_sets_span_the_fat_ranges():
     from usdbody.makehuman import MakeHumanSource
     from usdbody.makehuman_population import sample_population
 
-    src = MakeHumanSource(_makehuman_root(True))
+    src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET, "targets/target.json"))
     mesh = src.base_mesh()
     for sex, lo, hi in (("female", 20.0, 33.0), ("male", 10.0, 25.0)):
         bodies = sample_population(src, 60, sex, 0)

@@ -122,18 +122,10 @@ class GirthLandmark:
         return self.normal_from.size == 0
 
     def to_dict(self) -> dict:
-        d = {
-            "description": self.description,
-            "region": self.region,
-            "from": self.from_vertices.tolist(),
-            "to": self.to_vertices.tolist(),
-            "fractions": list(self.fractions),
-            "samples": int(self.samples),
-            "pick": self.pick,
-            "normal": "up"
-            if self.uses_up_normal
-            else {"from": self.normal_from.tolist(), "to": self.normal_to.tolist()},
-        }
+        normal = "up" if self.uses_up_normal else {"from": self.normal_from.tolist(), "to": self.normal_to.tolist()}
+        d = {"description": self.description, "region": self.region, "from": self.from_vertices.tolist(),
+             "to": self.to_vertices.tolist(), "fractions": list(self.fractions), "samples": int(self.samples),
+             "pick": self.pick, "normal": normal}
         if self.seed.size:
             d["seed"] = self.seed.tolist()
         return d
@@ -142,23 +134,10 @@ class GirthLandmark:
     def from_dict(cls, name: str, d: Mapping) -> "GirthLandmark":
         try:
             normal = d.get("normal", "up")
-            if normal == "up":
-                nf, nt = [], []
-            else:
-                nf, nt = normal["from"], normal["to"]
-            return cls(
-                name=name,
-                description=str(d.get("description", "")),
-                region=str(d["region"]),
-                from_vertices=d["from"],
-                to_vertices=d["to"],
-                fractions=d.get("fractions", (0.0, 0.0)),
-                samples=int(d.get("samples", 1)),
-                pick=str(d.get("pick", "max")),
-                normal_from=nf,
-                normal_to=nt,
-                seed=d.get("seed", []),
-            )
+            nf, nt = ([], []) if normal == "up" else (normal["from"], normal["to"])
+            return cls(name, str(d.get("description", "")), str(d["region"]), d["from"], d["to"],
+                       d.get("fractions", (0.0, 0.0)), int(d.get("samples", 1)), str(d.get("pick", "max")),
+                       nf, nt, d.get("seed", []))
         except (KeyError, TypeError, ValueError) as exc:
             raise ParameterError(f"landmark {name!r}: malformed entry ({exc!r})") from exc
 
@@ -201,13 +180,9 @@ class Landmarks:
                     raise ParameterError(f"landmark {g.name!r}: {f} outside [0, {n - 1}]")
 
     def to_dict(self) -> dict:
-        return {
-            "format": LANDMARKS_FORMAT,
-            "info": dict(self.info),
-            "n_vertices": int(self.n_vertices),
-            "regions": {k: _indices_to_ranges(v) for k, v in self.regions.items()},
-            "girths": {k: g.to_dict() for k, g in self.girths.items()},
-        }
+        return {"format": LANDMARKS_FORMAT, "info": dict(self.info), "n_vertices": int(self.n_vertices),
+                "regions": {k: _indices_to_ranges(v) for k, v in self.regions.items()},
+                "girths": {k: g.to_dict() for k, g in self.girths.items()}}
 
     def to_json(self) -> str:
         text = json.dumps(self.to_dict(), indent=1)
