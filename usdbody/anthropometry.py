@@ -413,13 +413,13 @@ def girth(points, counts, indices, plane_point, plane_normal, region=None, seed=
 # ----------------------------------------------------------------------------- body fat
 
 
-def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abdomen_cm=None):
+def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abdomen_cm=None, *, names=None):
     """Body fat % by the Hodgdon-Friedl (US DoD) circumference equations, inputs in cm.
 
     Women: 163.205 log10(waist + hip - neck) - 97.684 log10(height) - 78.387;
     men: 86.010 log10(abdomen - neck) - 70.041 log10(height) + 36.76, lengths in inches.
-    sex : "female"/"male" or a sequence of them, (n,); lengths : scalars or (n,) arrays.
-    Returns a float for one body, else (n,) float64.
+    sex : "female"/"male" or a sequence of them, (n,); lengths : scalars or (n,) arrays;
+    names : optional (n,) body names for error messages. Returns a float for one body, else (n,) float64.
     """
     scalar = isinstance(sex, str)
     sexes = np.array([sex] if scalar else list(sex), dtype=object)
@@ -444,8 +444,9 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
     if np.any(~(h > 0)) or np.any(~(span > 0)):
         i = int(np.nonzero(~(h > 0) | ~(span > 0))[0][0])
         what = "waist + hip - neck" if female[i] else "abdomen - neck"
+        who = f"body {names[i]!r}" if names is not None else f"body {i}"
         raise ParameterError(
-            f"hodgdon_fat_percent: body {i} has height {h[i] * _CM_PER_INCH:.4g} cm and "
+            f"hodgdon_fat_percent: {who} has height {h[i] * _CM_PER_INCH:.4g} cm and "
             f"{what} = {span[i] * _CM_PER_INCH:.4g} cm; both must be > 0"
         )
     with np.errstate(invalid="ignore"):
@@ -617,6 +618,7 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     cm = {f"{g}_cm": 100.0 * _measure_girth(pts, counts, indices, lm.girths[g], lm.regions, names)
           for g in GIRTH_NAMES}
     stature = 100.0 * (pts[:, :, 1].max(axis=1) - pts[:, :, 1].min(axis=1))
-    fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"])
+    fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"],
+                              names=names)
     return Measurements(names, sexes, stature_cm=stature, hip_waist_ratio=cm["hip_cm"] / cm["waist_cm"],
                         fat_percent=fat, **cm)
