@@ -66,8 +66,8 @@ def value_label(names, values) -> str:
     """``"fat 38.0 %  hwr 1.45  175.0 cm"`` from parallel parameter names and values."""
     cells = []
     for name, v in zip(names, values):
-        short, unit, digits = SHORT_LABELS.get(name, (name[:-3] if name.endswith("_cm") else name,
-                                                      "cm" if name.endswith("_cm") else "", 2))
+        cm = name.endswith("_cm")
+        short, unit, digits = SHORT_LABELS.get(name, (name[:-3], "cm", 1) if cm else (name, "", 2))
         cells.append(" ".join(s for s in (short, f"{v:.{digits}f}", unit) if s))
     return "  ".join(cells)
 
