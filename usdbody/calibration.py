@@ -34,7 +34,6 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from .errors import CalibrationError, ComputationError, ParameterError
 
@@ -307,6 +306,8 @@ def _least_norm(a: np.ndarray, t: np.ndarray) -> np.ndarray:
 def _feasible_point(a: np.ndarray, t: np.ndarray, bounds: tuple) -> np.ndarray:
     """A w with A w = t inside the bounds (linear programme), or CalibrationError; -> (n,)."""
     n = a.shape[1]
+    import scipy.optimize  # slow to import; only the bounded variant needs it
+
     lp = scipy.optimize.linprog(
         np.zeros(n), A_eq=a, b_eq=t, bounds=[bounds] * n, method="highs"
     )
@@ -322,6 +323,8 @@ def _feasible_point(a: np.ndarray, t: np.ndarray, bounds: tuple) -> np.ndarray:
 
 def _slsqp(a: np.ndarray, t: np.ndarray, bounds: tuple, start: np.ndarray) -> np.ndarray:
     """½|w − 1|² subject to A w = t and the bounds, by scipy's SLSQP; -> (n,)."""
+    import scipy.optimize
+
     res = scipy.optimize.minimize(
         lambda w: 0.5 * np.sum((w - 1.0) ** 2),
         start,

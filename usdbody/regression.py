@@ -22,7 +22,13 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
-import scipy.stats
+
+
+def _stats():
+    """scipy.stats, imported on first use: it costs about a second, and only fitting needs it."""
+    import scipy.stats
+
+    return scipy.stats
 
 from .errors import ParameterError
 
@@ -267,9 +273,9 @@ def fit_wls(
         coef=coef,
         se=se,
         t=t,
-        p_values=2.0 * scipy.stats.t.sf(np.abs(t), df),
+        p_values=2.0 * _stats().t.sf(np.abs(t), df),
         f_ratio=f_ratio,
-        f_p_value=scipy.stats.f.sf(f_ratio, p, df),
+        f_p_value=_stats().f.sf(f_ratio, p, df),
         r2=r2,
         scale=scale,
         cov_unscaled=cov,
