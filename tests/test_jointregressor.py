@@ -13,8 +13,9 @@ from usdbody.errors import InputError, SkeletonMismatchError, TopologyError
 from usdbody.types import BodySet, JointRegressor, Rig, Template
 
 REPO = Path(__file__).resolve().parents[1]
-# Sample sets: the seeds the population command documents (female 1001, male 2002).
-SAMPLE_SEEDS = {"female": 1001, "male": 2002}
+SAMPLE = REPO / "sample_assets"
+# The sample sets (sample_assets/README.md): population generator, female seed 1, male seed 2.
+SAMPLE_SETS = {"female": ("examples_female.usdc", 1), "male": ("examples_male.usdc", 2)}
 SAMPLE_COUNT = 60
 
 
@@ -126,6 +127,7 @@ def test_errors():
 
 @pytest.fixture(scope="module")
 def makehuman():
+    """(source, template, regressor trained as the importer does, sample sets by sex)."""
     root = _makehuman_root()
     if root is None:
         pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
@@ -135,35 +137,60 @@ def makehuman():
     source = MakeHumanSource(root)
     template, _ = build_template(source)
     reg, note = jr.train_for_template(source, template)
-    print("\n" + note)
-    samples = {sex: sample_population(source, SAMPLE_COUNT, sex, seed, template=template)
-               for sex, seed in SAMPLE_SEEDS.items()}
+    print(f"\n{root}: {note}")
+    if all((SAMPLE / f).is_file() for f, _ in SAMPLE_SETS.values()):
+        from usdbody.usdio.examples import read_examples
+
+        samples = {sex: read_examples(SAMPLE / f, template) for sex, (f, _) in SAMPLE_SETS.items()}
+    else:
+        samples = {sex: sample_population(source, SAMPLE_COUNT, sex, seed, template=template)
+                   for sex, (_, seed) in SAMPLE_SETS.items()}
+    assert all(len(b) == SAMPLE_COUNT and b.reference_joints is not None for b in samples.values())
     return source, template, reg, samples
 
 
-def test_joints_follow_the_body_on_the_sample_sets(makehuman):
-    """Item 2: decomposed joints vs MakeHuman's rig rules over every weighted joint."""
-    _, template, reg, samples = makehuman
-    assert reg is not None
-    rigged = bvm.attach_regressor(template, reg)
+def _report_joint_accuracy(template, rigged, samples, label):
+    """Decompose the sample sets; print and return the accuracy summary of their joints."""
     errors = []
     for sex, bodies in samples.items():
         joints = bvm.joint_positions(rigged, bvm.decompose(rigged, bodies.points))
         errors.append(np.linalg.norm(joints - bodies.reference_joints, axis=-1))
     errors = np.concatenate(errors)  # (120, m)
     acc = jr.accuracy(template, errors)
-    names = list(template.rig.joint_names)
-    print(f"\njoint accuracy, {len(errors)} sample bodies x {int(bvm.weighted_joints(template).sum())} weighted"
-          f" joints: {jr.format_accuracy(acc)}")
+    print(f"\njoint accuracy ({label}), {len(errors)} sample bodies x {int(bvm.weighted_joints(template).sum())}"
+          f" weighted joints: {jr.format_accuracy(acc)}")
     worst = sorted(acc["per_joint"].items(), key=lambda kv: -kv[1][2])[:5]
     print("  worst joints (mean / p95 / worst mm): "
           + "; ".join(f"{n} {1e3 * a:.2f}/{1e3 * b:.2f}/{1e3 * c:.2f}" for n, (a, b, c) in worst))
+    assert errors.shape[1] == template.n_joints
+    return acc
+
+
+def test_joints_follow_the_body_on_the_sample_sets(makehuman):
+    """Item 2: decomposed joints vs MakeHuman's rig rules over every weighted joint."""
+    _, template, reg, samples = makehuman
+    assert reg is not None
+    acc = _report_joint_accuracy(template, bvm.attach_regressor(template, reg), samples, "trained now")
     assert acc["mean"] <= 2e-3
     assert acc["p95"] <= 6e-3
     assert acc["worst"] <= 15e-3, f"worst joint {acc['worst_joint']}"
-    assert acc["worst_joint"] in names
-    # The unweighted joint(s) are excluded from the statistic, not forgotten.
-    assert errors.shape[1] == len(names)
+
+
+def test_shipped_template_places_the_joints(makehuman):
+    """Item 2 for the regressor users actually get: the one stored in sample_assets/template.usda."""
+    path = SAMPLE / "template.usda"
+    if not path.is_file():
+        pytest.skip(f"{path} not built")
+    from usdbody.usdio.skel import read_template
+
+    _, template, _, samples = makehuman
+    shipped = read_template(path)
+    if shipped.joint_regressor is None:
+        pytest.skip(f"{path} has no joint regressor")
+    acc = _report_joint_accuracy(template, shipped, samples, "sample_assets/template.usda")
+    assert acc["mean"] <= 2e-3
+    assert acc["p95"] <= 6e-3
+    assert acc["worst"] <= 15e-3, f"worst joint {acc['worst_joint']}"
 
 
 def test_plain_least_squares_does_not_place_joints(makehuman):
@@ -180,5 +207,9 @@ def test_regressor_reproduces_the_template_joints(makehuman):
     """On the template itself (the default human) the regressor gives the bind centres."""
     _, template, reg, _ = makehuman
     err = np.linalg.norm(reg(template.points) - template.rig.bind_positions, axis=1)
-    w = bvm.weighted_joints(template)
-    assert err[w].max() < 0.1e-3
+    assert err.max() < 0.1e-3
+    # ... so the template decomposes to (nearly) the identity body vector.
+    bv = bvm.decompose(bvm.attach_regressor(template, reg), template.points)
+    assert np.abs(bv.translations).max() < 1e-4
+    assert np.abs(bv.scales - 1).max() < 1e-3
+    assert np.abs(bv.displacements).max() < 1e-4
