@@ -218,7 +218,7 @@ def wide_bodies(source, template: Template, count: int, seed: int) -> BodySet:
     Macros uniform over the adult range (gender 0..1, age 0.5..1, muscle, weight, height,
     proportions 0..1, ethnicity Dirichlet(1,1,1)); ``WIDE_LOCAL`` local modifiers per body,
     uniform in +-``WIDE_LOCAL_RANGE``, from the population's eligible modifiers of both
-    sexes plus the hand and foot regions. They keep the regressor accurate for bodies that
+    sexes plus the hand and foot regions (those whose targets the source has). They keep the regressor accurate for bodies that
     shape modification pushes outside the population. Returns a BodySet (sex by gender
     slider) with reference_joints in the template's joint order.
     """
@@ -228,10 +228,16 @@ def wide_bodies(source, template: Template, count: int, seed: int) -> BodySet:
     rig = str(template.info.get("rig", "game_engine"))
     spec = source.rig_spec(rig)
     order = np.array([spec.bone_names.index(nm) for nm in template.rig.joint_names])
-    eligible = sorted(set(local_modifier_names(source, "female")) | set(local_modifier_names(source, "male")) | {
-        nm for nm in source.modifiers()
+    mods = source.modifiers()
+    candidates = set(local_modifier_names(source, "female")) | set(local_modifier_names(source, "male")) | {
+        nm for nm in mods
         if nm.split("/", 1)[0] in WIDE_EXTRA_REGIONS and not nm.split("/", 1)[1].startswith(("l-", "r-"))
-    })
+    }
+    # Only modifiers whose targets the source has (a vendored subset may lack hands/feet),
+    # so that the provenance lists what really shaped each body.
+    eligible = sorted(nm for nm in candidates if all(source.target(r) is not None for r in mods[nm][0] + mods[nm][1]))
+    if not eligible:
+        raise SourceError(f"{source.root}: no local modifier targets found for wide-range training bodies")
     rng = np.random.default_rng(int(seed))
     groups = source.vertex_groups()
     n_body = template.n_vertices
