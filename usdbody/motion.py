@@ -376,7 +376,7 @@ def _flex(angle_rad) -> np.ndarray:
     return axis_rotation("x", -np.asarray(angle_rad))
 
 
-def walk(rig: Rig, params: WalkParameters = WalkParameters()) -> Motion:
+def walk(rig: Rig, params: WalkParameters = WalkParameters(), samples: int | None = None) -> Motion:
     """A procedural walk cycle on a game_engine-named rig, facing +Z, 24 time codes per second.
 
     Sagittal rotations are about the world X axis (left-right); the pelvis bob keeps the lowest
@@ -384,20 +384,23 @@ def walk(rig: Rig, params: WalkParameters = WalkParameters()) -> Motion:
     backward speed relative to the pelvis, so the planted foot slides little. Frame ``frames``
     would repeat frame 0 (plus one cycle of forward travel): the clip loops.
 
-    Returns a Motion on ``rig`` (rest_local = the rig's rest), ``frames`` samples at times 0..frames-1.
+    samples : frames to produce (default ``params.frames``, one cycle); more continue the loop.
+    Returns a Motion on ``rig`` (rest_local = the rig's rest), at times 0..samples-1.
     """
     names = rig.joint_names
     missing = [n for n in WALK_JOINTS + FOOT_JOINTS if n not in names]
     if missing:
         raise ParameterError(f"the procedural walk needs the game_engine joints; the rig lacks {', '.join(missing)}")
-    n = params.frames
-    if n < 4:
-        raise ParameterError(f"walk: frames must be at least 4, got {n}")
+    period = params.frames
+    n = period if samples is None else int(samples)
+    if period < 4 or n < 1:
+        raise ParameterError(f"walk: frames per cycle must be at least 4 and samples at least 1, got {period}, {n}")
     idx = {k: names.index(k) for k in WALK_JOINTS + FOOT_JOINTS}
-    phase = 2 * np.pi * np.arange(n) / n
+    n_eval = max(n, period)  # at least one cycle, to measure the stride
+    phase = 2 * np.pi * np.arange(n_eval) / period
     deg = np.pi / 180
-    rotations = np.broadcast_to(np.eye(3), (n, rig.n_joints, 3, 3)).copy()
-    offsets = np.zeros((n, rig.n_joints, 3))
+    rotations = np.broadcast_to(np.eye(3), (n_eval, rig.n_joints, 3, 3)).copy()
+    offsets = np.zeros((n_eval, rig.n_joints, 3))
     # Positive yaw about +Y turns +X (the body's left) backward; the left hip leads while sin > 0.
     yaw = -params.pelvis_yaw * deg * np.sin(phase)
     pelvis_turn = axis_rotation("y", yaw)
@@ -429,10 +432,10 @@ def walk(rig: Rig, params: WalkParameters = WalkParameters()) -> Motion:
     drop = (world[:, feet, 3, 1] - rest_world[feet, 3, 1][None]).min(axis=1)
     offsets[:, idx["pelvis"], 1] = -drop
     # Forward travel: the stance foot's backward excursion per half cycle.
-    foot_z = world[:, idx["foot_l"], 3, 2] - world[:, idx["pelvis"], 3, 2]
-    speed = (foot_z.max() - foot_z.min()) / (n / 2)  # metres per frame
-    offsets[:, idx["Root"], 2] = speed * np.arange(n)
-    local = apply_world_deltas(ref, rig.parents, rotations, offsets)
+    foot_z = world[:period, idx["foot_l"], 3, 2] - world[:period, idx["pelvis"], 3, 2]
+    speed = (foot_z.max() - foot_z.min()) / (period / 2)  # metres per frame
+    offsets[:, idx["Root"], 2] = speed * np.arange(n_eval)
+    local = apply_world_deltas(ref, rig.parents, rotations, offsets)[:n]
     return Motion(names, rig.parents, local, np.arange(n, dtype=np.float64), 24.0, ref)
 
 
