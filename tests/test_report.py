@@ -200,6 +200,9 @@ def test_rerun_is_byte_identical(report, models, tmp_path):
 
 
 def test_without_matplotlib(models, tmp_path, monkeypatch, capsys):
+    from usdbody.usdio.model import read_model
+
+    model = read_model(models["cal"])[0]
     for mod in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
         monkeypatch.delitem(sys.modules, mod)
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` now raises ImportError
@@ -210,9 +213,10 @@ def test_without_matplotlib(models, tmp_path, monkeypatch, capsys):
                                                      "report.md"]
     md = (out / "report.md").read_text()
     assert "No figures were drawn." in md
-    for name in ("fig_calibration.png", "fig_component_fat_percent.png"):
-        assert f"- skipped `{name}`: matplotlib is not installed" in md
-        assert f"skipped {name}: matplotlib is not installed" in stdout
+    figs = [f"fig_component_{p}.png" for p in model.parameter_names] + ["fig_calibration.png"]
+    assert f"- skipped {', '.join(f'`{n}`' for n in figs)}: matplotlib is not installed" in md
+    assert f"skipped {', '.join(figs)}: matplotlib is not installed" in stdout
+    assert "usdbody[plots]" in md
 
 
 def test_uncalibrated_model(models, tmp_path):
@@ -263,3 +267,11 @@ def test_out_is_a_file(models, tmp_path, capsys):
     assert main(["report", str(models["cal"]), "--out", str(target)]) == 2
     _one_line_error(capsys, str(target), "not a folder")
     assert target.read_text() == "keep me"
+
+
+def test_no_plots_option(models, tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["report", str(models["cal"]), "--out", str(out), "--no-plots"]) == 0
+    assert not list(out.glob("*.png"))
+    assert "(--no-plots)" in (out / "report.md").read_text()
+    assert "(--no-plots)" in capsys.readouterr().out

@@ -29,8 +29,7 @@ def unavailable() -> str | None:
     try:
         _mpl()
     except ImportError as exc:
-        return f"matplotlib is not installed ({exc}); install it with `pip install matplotlib` " \
-               f"or the package's plots extra"
+        return f"matplotlib is not installed ({exc}); install the plots extra: pip install 'usdbody[plots]'"
     return None
 
 
@@ -202,6 +201,14 @@ def _unit(name: str) -> str:
     return "cm" if name.endswith("_cm") else {"fat_percent": "%"}.get(name, "")
 
 
+def figure_names(model) -> tuple:
+    """([fig_component_<param>.png per parameter], [fig_calibration[_<i>].png per calibration constraint])."""
+    cal = model.calibration_
+    cal_names = [] if cal is None else ["fig_calibration.png" if c == 0 else f"fig_calibration_{c + 1}.png"
+                                        for c in range(len(cal.constraints))]
+    return [f"fig_component_{p}.png" for p in model.parameter_names], cal_names
+
+
 def write_figures(model, out_dir) -> tuple:
     """Every figure of the report into ``out_dir``.
 
@@ -209,12 +216,8 @@ def write_figures(model, out_dir) -> tuple:
     [(file name, reason)].  Without matplotlib everything is skipped with the reason.
     """
     out_dir = Path(out_dir)
-    names = [f"fig_component_{p}.png" for p in model.parameter_names]
+    names, cal_names = figure_names(model)
     cal = model.calibration_
-    cal_names = []
-    if cal is not None:
-        cal_names = ["fig_calibration.png" if c == 0 else f"fig_calibration_{c + 1}.png"
-                     for c in range(len(cal.constraints))]
     why = unavailable()
     if why is not None:
         return [], [(n, why) for n in names + cal_names] + _no_calibration(cal)

@@ -275,12 +275,13 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     write_csv(out_dir / "calibration.csv", *calibration_table(model))
     write_csv(out_dir / "coefficients.csv", *coefficients_table(model))
     write_csv(out_dir / "regression.csv", *regression_table(model))
-    if plots:
-        from .plots import write_figures
+    from .plots import figure_names, write_figures
 
+    if plots:
         figures, skipped = write_figures(model, out_dir)
     else:
-        figures, skipped = [], []
+        figures = []
+        skipped = [(n, "figures were not asked for (--no-plots)") for names in figure_names(model) for n in names]
     lines = model_summary_markdown(model, model_label) + significant_markdown(model)
     lines += ["", "In both tables F = t² is the term's partial F test (1 and "
               f"{model.regression_.df_resid} d.o.f.), which for a one-parameter regression, as in the paper, is "
@@ -290,8 +291,8 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
         lines += [f"![{name}]({name})", "", f"`{name}`: {text}", ""]
     if not figures:
         lines += ["No figures were drawn.", ""]
-    for name, reason in skipped:
-        lines.append(f"- skipped `{name}`: {reason}.")
+    for reason, names in group_skipped(skipped):
+        lines.append(f"- skipped {', '.join(f'`{n}`' for n in names)}: {reason}.")
     if skipped:
         lines.append("")
     lines += ["## Files", ""]
@@ -304,3 +305,11 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
     files = ["calibration.csv", "coefficients.csv", "regression.csv", *(n for n, _ in figures), "report.md"]
     return {"files": files, "figures": figures, "skipped": skipped}
+
+
+def group_skipped(skipped) -> list:
+    """[(reason, [names])] in first-seen order from [(name, reason)]: one line per reason."""
+    groups = {}
+    for name, reason in skipped:
+        groups.setdefault(reason, []).append(name)
+    return list(groups.items())

@@ -14,7 +14,8 @@ correspondence set (every body, at most 12, or --body NAME).
 
 --frame T poses a rigged body at time code T with its bound SkelAnimation, skinned by UsdSkel
 itself; without it the rest (dress-pose) shape is drawn. --joints draws the skeleton on top:
-the joints at that frame, or the bind pose (for a correspondence set, its reference joints).
+the joints at that frame, or the bind pose (for a correspondence set, its reference joints, as
+dots: the set records no joint hierarchy).
 
 examples:
   usdbody preview female_007_shapes.usda --out shapes.png
@@ -221,8 +222,14 @@ def run(args) -> int:
 
     from ..preview import render_views, write_png
 
+    import math
+
+    from ..errors import ParameterError
+
     t0 = time.perf_counter()
     out = check_png_path(args.out)
+    if args.frame is not None and not math.isfinite(args.frame):
+        raise ParameterError(f"--frame {args.frame} is not a finite time code")
     bodies, (counts, indices), notes = load_preview_bodies(args)
     for note in notes:
         print(f"usdbody preview: note: {note}", file=sys.stderr)

@@ -53,7 +53,7 @@ def output_folder(path):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..report import write_model_report
+    from ..report import group_skipped, write_model_report
     from ..usdio.model import read_model
 
     model, _, _ = read_model(args.model)  # before creating DIR: a bad MODEL leaves nothing behind
@@ -63,6 +63,6 @@ def run(args) -> int:
           f"{model.regression_.n_responses} components)")
     for name in result["files"]:
         print(f"  wrote {out / name}")
-    for name, reason in result["skipped"]:
-        print(f"  skipped {name}: {reason}")
+    for reason, names in group_skipped(result["skipped"]):
+        print(f"  skipped {', '.join(names)}: {reason}")
     return 0
