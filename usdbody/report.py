@@ -298,6 +298,9 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     lines += ["## Files", ""]
     for name in ("calibration.csv", "coefficients.csv", "regression.csv"):
         lines.append(f"- [`{name}`]({name}): {FILE_DESCRIPTIONS[name]}")
+    if model.regression_.alpha is not None:
+        lines.append(f"  Pruned slopes (p > {model.regression_.alpha:g}) are 0 there, while their standard error, "
+                     f"t and p stay those of the full fit.")
     for name, _ in figures:
         lines.append(f"- [`{name}`]({name}): PNG of the figure of that name above.")
     lines += ["", "Floats in the CSV files are written at full precision (Python `repr`, which reads back to "
