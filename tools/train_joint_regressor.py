@@ -1,12 +1,13 @@
 """Train the MakeHuman joint regressor and report its accuracy per joint on held-out bodies.
 
-Usage: python tools/train_joint_regressor.py [--source ../shared/makehuman] [--support 1000]
+Usage: python tools/train_joint_regressor.py [--source sample_assets/makehuman] [--support 1000]
        [--ridge-mm 0.5] [--noise-mm 1.0]
 
 Trains exactly as the importer does (``jointregressor.train_for_template``, or with
 other --support / --ridge-mm values) and evaluates on bodies it never saw: the sample
-sets (population generator, female seed 1001 and male seed 2002, 60 each), and 60
-wide-range bodies (seed 9700). Prints mean / p95 / worst per joint (mm) and the same
+sets (population generator, female seed 1 and male seed 2, 60 each, as in
+sample_assets/), 120 more population bodies (seeds 1001, 2002) and 60 wide-range bodies
+(seed 9700). Prints mean / p95 / worst per joint (mm) and the same
 statistics with independent Gaussian vertex noise of --noise-mm added, which shows how
 much the regressor amplifies surface noise.
 """
@@ -30,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--source", default=str(REPO.parent / "shared" / "makehuman"))
+    ap.add_argument("--source", default=str(REPO / "sample_assets" / "makehuman"))
     ap.add_argument("--support", type=int, default=jr.DEFAULT_SUPPORT, help="vertices per joint")
     ap.add_argument("--ridge-mm", type=float, default=1e3 * np.sqrt(jr.DEFAULT_RIDGE),
                     help="vertex noise (mm) the fit should tolerate; ridge = noise^2")
@@ -50,8 +51,10 @@ def main() -> None:
     print(f"training time {time.perf_counter() - t0:.1f} s")
 
     sets = {
-        "sample sets (F 1001 + M 2002)": [sample_population(source, 60, "female", 1001, template=template),
-                                          sample_population(source, 60, "male", 2002, template=template)],
+        "sample sets (F seed 1 + M seed 2)": [sample_population(source, 60, "female", 1, template=template),
+                                              sample_population(source, 60, "male", 2, template=template)],
+        "population (F seed 1001 + M seed 2002)": [sample_population(source, 60, "female", 1001, template=template),
+                                                   sample_population(source, 60, "male", 2002, template=template)],
         "wide-range (seed 9700)": [jr.wide_bodies(source, template, 60, seed=9700)],
     }
     names = template.rig.joint_names
