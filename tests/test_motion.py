@@ -273,3 +273,22 @@ def test_shipped_motions_are_what_the_build_tool_writes(tmp_path):
     assert build_motions.main(["--out-dir", str(tmp_path)]) == 0
     for name in ("tpose.usda", "walk_procedural.usda"):
         assert (tmp_path / name).read_bytes() == (SAMPLE / "motions" / name).read_bytes(), name
+
+
+def test_tpose_bvh_retargets_through_the_reference_pose(human_rig):
+    pose = json.loads(TPOSE.read_text())
+    tpose = mo.mpfb_pose(human_rig, pose)
+    # A BVH whose zero pose is the T-pose: its first frame is that zero pose, its second bends the left elbow.
+    t_rig = mo.Rig(human_rig.joint_paths, human_rig.parents, forward_kinematics(tpose, human_rig.parents), tpose)
+    frames = np.stack([tpose, tpose])
+    j = human_rig.joint_names.index("lowerarm_l")
+    frames[1, j, :3, :3] = mo.axis_rotation("x", 0.7) @ frames[1, j, :3, :3]
+    m = mo.parse_bvh(bvh_text(t_rig, frames), "tpose.bvh")
+    np.testing.assert_allclose(forward_kinematics(m.local[0], m.parents)[:, 3, :3],
+                               forward_kinematics(tpose, human_rig.parents)[:, 3, :3], atol=1e-9)
+    r = mo.retarget(m, human_rig, reference_local=tpose)
+    want = forward_kinematics(frames, human_rig.parents)
+    np.testing.assert_allclose(forward_kinematics(r.local, human_rig.parents), want, atol=1e-9)
+    # Without the reference, the BVH's zero pose lands on the rig's dress pose instead.
+    plain = mo.retarget(m, human_rig)
+    np.testing.assert_allclose(plain.local[0], human_rig.rest_transforms, atol=1e-9)

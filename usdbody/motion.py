@@ -468,10 +468,11 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
     toks = list(_tokens(text))
     pos = 0
 
-    def take(expect=None):
+    def take(expect=None, what=None):
         nonlocal pos
         if pos >= len(toks):
-            raise InputError(f"{where}: unexpected end of file" + (f" (expected {expect!r})" if expect else ""))
+            wanted = repr(expect) if expect else what
+            raise InputError(f"{where}: unexpected end of file" + (f" (expected {wanted})" if wanted else ""))
         tok, line = toks[pos]
         pos += 1
         if expect is not None and tok != expect:
@@ -479,7 +480,7 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
         return tok, line
 
     def number(what):
-        tok, line = take()
+        tok, line = take(what=f"a number for {what}")
         try:
             v = float(tok)
         except ValueError:

@@ -97,8 +97,9 @@ def run(args) -> int:
     result = animate_asset(args.asset, motion, out, name=name, prim=args.prim, variant_set=args.variant_set,
                            joint_map=joint_map, reference_pose=pose, root_scale=args.root_scale)
     scales = ", ".join(f"{v or 'asset'} {s:.3f}" for v, s in zip(result.variants, result.root_scales))
-    print(f"{out}: {result.anim_path} bound, {len(result.times)} frames "
-          f"({result.times[0]:g}..{result.times[-1]:g}), {len(result.matched)} of "
+    n = len(result.times)
+    frames = f"{n} frames ({result.times[0]:g}..{result.times[-1]:g})" if n > 1 else f"1 frame (at {result.times[0]:g})"
+    print(f"{out}: {result.anim_path} bound, {frames}, {len(result.matched)} of "
           f"{result.local[0].shape[1]} joints driven by the source")
     print(f"  variants: {len(result.variants) if result.variants != [''] else 'none'}; root-motion scale: {scales}")
     print(f"  UsdSkel vs numpy skinning, max over variants and checked frames: {result.parity:.1e} m; "

@@ -1,0 +1,251 @@
+"""animate / export-variant: per-variant UsdSkel parity with numpy skinning, blend shapes, validation, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdSkel
+
+from conftest import SAMPLE, make_tiny_template
+from test_motion import bvh_text, rig_motion
+from usdbody.bodyvector import rebind
+from usdbody.cli import main
+from usdbody.motion import retarget
+from usdbody.skinning import forward_kinematics, skin_pose
+from usdbody.usdio import skel as skel_io
+from usdbody.usdio import variants as variants_io
+from usdbody.usdio.animation import usd_skinned_points
+from usdbody.usdio.bodies import read_variant
+from usdbody.usdio.motion_io import bind_motion_stage, read_usd_motion
+from usdbody.usdio.stage import save_stage
+from usdbody.usdio.validate import validate_file
+
+WALK = SAMPLE / "motions" / "walk_procedural.usda"
+TIMES = (0.0, 2.0, 5.0)
+
+
+def _variant_asset(template, path, scales, blend=True):
+    """A variant asset: the template as 'original' plus rebound copies scaled per axis."""
+    vs = [variants_io.ShapeVariant("original", template)]
+    for name, s in scales.items():
+        s = np.asarray(s, dtype=float)
+        vs.append(variants_io.ShapeVariant(name, rebind(template, template.points * s, template.rig.bind_positions * s)))
+    shapes = {"bulge": np.random.default_rng(1).normal(scale=0.01, size=template.points.shape)} if blend else None
+    return variants_io.write_variant_asset(path, template, vs, blend_shapes=shapes)
+
+
+@pytest.fixture(scope="module")
+def tiny_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("anim")
+    t = make_tiny_template()
+    asset = _variant_asset(t, d / "tiny_variants.usda", {"tall": 1.2, "wide": [1.15, 0.95, 1.1]})
+    local = rig_motion(t.rig, 6)
+    motion = save_stage(bind_motion_stage(t.rig, local, np.arange(6.0), name="Clip"), d / "clip.usda")
+    plain = skel_io.write_template(t, d / "tiny_plain.usda")
+    bvh = d / "clip.bvh"
+    bvh.write_text(bvh_text(t.rig, local))
+    return {"dir": d, "template": t, "asset": asset, "motion": motion, "plain": plain, "bvh": bvh, "local": local}
+
+
+def _stage_with(path, variant=None):
+    """A fresh stage (so a fresh UsdSkel cache) with the variant chosen in its session layer."""
+    stage = Usd.Stage.Open(str(path))
+    if variant:
+        root = stage.GetDefaultPrim()
+        with Usd.EditContext(stage, stage.GetSessionLayer()):
+            root.GetVariantSets().GetVariantSet("bodyShape").SetVariantSelection(variant)
+    return stage
+
+
+def _anim(stage, root_name):
+    skel = UsdSkel.BindingAPI(stage.GetPrimAtPath(f"/{root_name}/Skeleton"))
+    return UsdSkel.Animation(stage.GetPrimAtPath(skel.GetAnimationSourceRel().GetForwardedTargets()[0]))
+
+
+def _check_variant(out, src, variant, motion, times, root="Tiny", mesh="/Tiny/Body"):
+    """Max |UsdSkel - numpy| over times for one variant; asserts the authored pose is the retarget's."""
+    src_stage = Usd.Stage.Open(str(src))
+    body = read_variant(src_stage, src_stage.GetDefaultPrim(), variant) if variant else skel_io.read_template(src)
+    expected = retarget(motion, body.rig).local
+    stage = _stage_with(out, variant)
+    anim = _anim(stage, root)
+    worst = 0.0
+    for t in times:
+        local = np.array(anim.GetTransforms(Usd.TimeCode(t)), dtype=np.float64)
+        assert np.abs(local - expected[int(t)]).max() < 1e-6  # float32 channels
+        ours = skin_pose(body, local)
+        theirs = usd_skinned_points(stage, mesh, Usd.TimeCode(t))
+        worst = max(worst, float(np.abs(ours - theirs).max()))
+        assert np.abs(theirs - body.points).max() > 1e-2  # the motion really moves the skin
+    return worst, body, expected
+
+
+def test_animate_variants_match_numpy_skinning(tiny_files, capsys):
+    asset, out = tiny_files["asset"], tiny_files["dir"] / "tiny_anim.usda"
+    before = asset.read_bytes()
+    assert main(["animate", str(asset), "--animation", str(tiny_files["motion"]), "--out", str(out)]) == 0
+    assert "/Tiny/Skeleton/clip bound, 6 frames" in capsys.readouterr().out
+    assert asset.read_bytes() == before
+    motion = read_usd_motion(tiny_files["motion"])
+    roots = {}
+    for v in ("original", "tall", "wide"):
+        worst, body, expected = _check_variant(out, asset, v, motion, TIMES)
+        assert worst < 1e-5, (v, worst)
+        roots[v] = expected[:, 0, 3, :3] - body.rig.rest_transforms[0, 3, :3]
+        # At rest (the input's joint-less Sliders animation) UsdSkel gives the variant's rest shape.
+        rest = usd_skinned_points(_stage_with(asset, v), "/Tiny/Body")
+        assert np.abs(rest - body.points).max() < 1e-5
+    # Root motion scales with the variant: 1.2x for the uniformly taller one.
+    np.testing.assert_allclose(roots["tall"], 1.2 * roots["original"], atol=1e-9)
+    assert np.abs(roots["tall"]).max() > 0.1
+    assert validate_file(out) == []
+    # The selection the file authors is still the asset's default.
+    assert Usd.Stage.Open(str(out)).GetDefaultPrim().GetVariantSets().GetVariantSet("bodyShape") \
+        .GetVariantSelection() == "original"
+
+
+def test_blend_shapes_still_resolve_through_the_new_animation(tiny_files):
+    out = tiny_files["dir"] / "tiny_bs.usda"
+    assert main(["animate", str(tiny_files["asset"]), "--animation", str(tiny_files["motion"]), "--out", str(out)]) == 0
+    stage = _stage_with(out, "tall")
+    anim = _anim(stage, "Tiny")
+    assert list(anim.GetBlendShapesAttr().Get()) == ["bulge"] and list(anim.GetBlendShapeWeightsAttr().Get()) == [0]
+    with Usd.EditContext(stage, stage.GetSessionLayer()):
+        anim.GetBlendShapeWeightsAttr().Set([1.0])
+    src = Usd.Stage.Open(str(tiny_files["asset"]))
+    body = read_variant(src, src.GetDefaultPrim(), "tall")
+    offsets = np.array(stage.GetPrimAtPath("/Tiny/Body/BlendShapes/bulge").GetAttribute("offsets").Get())
+    local = np.array(anim.GetTransforms(Usd.TimeCode(2.0)))
+    ours = skin_pose(body, local, points=body.points + offsets)
+    theirs = usd_skinned_points(stage, "/Tiny/Body", Usd.TimeCode(2.0))
+    assert np.abs(ours - theirs).max() < 1e-5
+    assert np.abs(ours - skin_pose(body, local)).max() > 5e-3
+
+
+def test_animate_plain_asset_from_bvh(tiny_files):
+    out = tiny_files["dir"] / "plain_bvh.usda"
+    assert main(["animate", str(tiny_files["plain"]), "--animation", str(tiny_files["bvh"]), "--out", str(out),
+                 "--name", "Clip"]) == 0
+    t = tiny_files["template"]
+    stage = _stage_with(out)
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Tiny/Skeleton/Clip"))
+    # 30 fps BVH frames land at 24 fps time codes 0, 0.8, 1.6, ...
+    times = sorted(anim.GetRotationsAttr().GetTimeSamples())
+    np.testing.assert_allclose(times, 0.8 * np.arange(6), atol=1e-9)
+    want = forward_kinematics(tiny_files["local"], t.rig.parents)
+    for i, tc in enumerate(times):
+        local = np.array(anim.GetTransforms(Usd.TimeCode(tc)))
+        got = forward_kinematics(local, t.rig.parents)
+        assert np.abs(got[:, :3, :3] - want[i, :, :3, :3]).max() < 1e-6  # the BVH's motion, float32 quaternions
+        assert np.abs(skin_pose(t, local) - usd_skinned_points(stage, "/Tiny/Body", Usd.TimeCode(tc))).max() < 1e-5
+    assert validate_file(out) == []
+
+
+def test_export_variant_flattens_one_animated_variant(tiny_files, capsys):
+    anim_out = tiny_files["dir"] / "tiny_for_export.usda"
+    assert main(["animate", str(tiny_files["asset"]), "--animation", str(tiny_files["motion"]), "--out",
+                 str(anim_out)]) == 0
+    flat = tiny_files["dir"] / "flat_wide.usda"
+    assert main(["export-variant", str(anim_out), "--variant", "wide", "--out", str(flat)]) == 0
+    assert "variant wide" in capsys.readouterr().out
+    stage = Usd.Stage.Open(str(flat))
+    assert not any(p.GetVariantSets().GetNames() for p in stage.Traverse())
+    assert "variantSet" not in flat.read_text()
+    src = Usd.Stage.Open(str(tiny_files["asset"]))
+    body = read_variant(src, src.GetDefaultPrim(), "wide")
+    back = skel_io.read_template(flat)
+    np.testing.assert_allclose(back.points, body.points, atol=1e-6)
+    np.testing.assert_allclose(back.rig.bind_transforms, body.rig.bind_transforms, atol=1e-9)
+    assert validate_file(flat) == []
+    for t in TIMES:  # the animation came along
+        a = usd_skinned_points(stage, "/Tiny/Body", Usd.TimeCode(t))
+        b = usd_skinned_points(_stage_with(anim_out, "wide"), "/Tiny/Body", Usd.TimeCode(t))
+        assert np.abs(a - b).max() < 1e-6
+
+
+@pytest.fixture(scope="module")
+def human_template():
+    from usdbody.makehuman import MakeHumanSource, build_template
+
+    return build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")[0]
+
+
+def test_walk_on_makehuman_variants(tmp_path, human_template):
+    template = human_template
+    asset = _variant_asset(template, tmp_path / "person.usdc", {"tall": 1.1}, blend=False)
+    out = tmp_path / "person_walk.usdc"
+    assert main(["animate", str(asset), "--animation", str(WALK), "--out", str(out)]) == 0
+    motion = read_usd_motion(WALK)
+    frames = (0.0, 9.0, 20.0)
+    names = template.rig.joint_names
+    feet = [names.index(n) for n in ("foot_l", "foot_r", "ball_l", "ball_r")]
+    for v in ("original", "tall"):
+        worst, body, expected = _check_variant(out, asset, v, motion, frames, root="Template", mesh="/Template/Body")
+        assert worst < 1e-5, (v, worst)
+        world = forward_kinematics(expected, body.rig.parents)
+        rest = forward_kinematics(body.rig.rest_transforms, body.rig.parents)
+        lift = world[:, feet, 3, 1] - rest[feet, 3, 1]
+        assert np.abs(lift.min(axis=1)).max() < 1e-6  # each variant keeps a foot on its own ground (float32 file)
+    assert validate_file(out) == []
+
+
+def test_reference_pose_option_maps_a_tpose_bvh(tmp_path, human_template):
+    import json
+
+    from usdbody.motion import Rig, mpfb_pose
+
+    pose_file = SAMPLE / "makehuman" / "poses" / "game_engine_fk" / "t-pose.json"
+    rig = human_template.rig
+    tpose = mpfb_pose(rig, json.loads(pose_file.read_text()))
+    bvh = tmp_path / "t.bvh"
+    bvh.write_text(bvh_text(Rig(rig.joint_paths, rig.parents, forward_kinematics(tpose, rig.parents), tpose),
+                            np.stack([tpose])))
+    asset = skel_io.write_template(human_template, tmp_path / "human.usda")
+    out = tmp_path / "human_t.usda"
+    assert main(["animate", str(asset), "--animation", str(bvh), "--reference-pose", str(pose_file),
+                 "--out", str(out)]) == 0
+    stage = _stage_with(out)
+    anim = _anim(stage, "Template")
+    np.testing.assert_allclose(np.array(anim.GetTransforms(Usd.TimeCode(0.0))), tpose, atol=1e-6)
+
+
+# --- bad input: one line, exit 2, nothing written ---------------------------------
+
+
+def _bad_cases(f):
+    d = f["dir"]
+    bad_bvh = d / "bad.bvh"
+    bad_bvh.write_text(bvh_text(f["template"].rig, f["local"]).replace("MOTION", "MOTON"))
+    isdir = d / "isdir.usda"
+    isdir.mkdir(exist_ok=True)
+    a, m = str(f["asset"]), str(f["motion"])
+    return [
+        (["animate", str(d / "nope.usda"), "--animation", m, "--out", "{out}"], "no such file"),
+        (["animate", a, "--animation", str(d / "nope.usda"), "--out", "{out}"], "no such file"),
+        (["animate", a, "--animation", a, "--out", "{out}"], "no SkelAnimation with joints"),
+        (["animate", a, "--animation", str(WALK), "--out", "{out}"], "no joint of the motion matches"),
+        (["animate", a, "--animation", str(bad_bvh), "--out", "{out}"], "expected 'MOTION'"),
+        (["animate", a, "--animation", m, "--out", "{out}", "--name", "Sliders"], "already exists"),
+        (["animate", a, "--animation", m, "--out", "{out}", "--name", "1 clip"], "not a valid USD identifier"),
+        (["animate", a, "--animation", m, "--out", "{out}", "--anim-prim", "/Tiny"], "not a SkelAnimation"),
+        (["animate", a, "--animation", m, "--out", str(isdir)], "cannot be overwritten"),
+        (["animate", a, "--animation", m, "--out", str(d / "missing_dir" / "x.usda")], "does not exist"),
+        (["animate", a, "--animation", m, "--out", a], "must differ"),
+        (["export-variant", a, "--variant", "nope", "--out", "{out}"], "no variant 'nope'"),
+        (["export-variant", str(f["plain"]), "--variant", "tall", "--out", "{out}"], "no variant set"),
+        (["export-variant", str(d / "nope.usda"), "--variant", "tall", "--out", "{out}"], "no such file"),
+        (["export-variant", a, "--variant", "tall", "--out", str(isdir)], "cannot be overwritten"),
+    ]
+
+
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tiny_files, capsys, tmp_path):
+    asset_bytes = tiny_files["asset"].read_bytes()
+    for argv, message in _bad_cases(tiny_files):
+        out = tmp_path / "out.usda"
+        argv = [x.replace("{out}", str(out)) for x in argv]
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert message in err and len(err.splitlines()) == 1, (argv, err)
+        assert not out.exists() and list(tmp_path.iterdir()) == [], argv
+    assert tiny_files["asset"].read_bytes() == asset_bytes
+    assert not (tiny_files["dir"] / "missing_dir").exists()
