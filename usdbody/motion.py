@@ -359,7 +359,9 @@ FOOT_JOINTS = ("foot_l", "ball_l", "foot_r", "ball_r")
 class WalkParameters:
     """Angles in degrees. Hip flexion ``hip_mean + hip_amplitude sin(phase)``, knee flexion
     ``knee_min + knee_amplitude max(0, cos(phase))^2`` (peak in mid-swing), arm swing opposite the
-    leg, pelvis yaw toward the forward leg with the chest counter-turning."""
+    leg, pelvis yaw toward the forward leg with the chest counter-turning. The upper arms are
+    first brought ``arm_adduction`` toward the body from the dress pose (an A-pose) and the
+    forearms swung by ``forearm_offset`` (negative: straighter than the dress pose's bent elbows)."""
 
     frames: int = 28  # one cycle (two steps), 1.17 s at 24 fps
     hip_mean: float = 8.0
@@ -367,7 +369,8 @@ class WalkParameters:
     knee_min: float = 4.0
     knee_amplitude: float = 50.0
     arm_amplitude: float = 14.0
-    elbow_flexion: float = 12.0
+    arm_adduction: float = 20.0
+    forearm_offset: float = -25.0
     pelvis_yaw: float = 4.0
 
 
@@ -417,8 +420,10 @@ def walk(rig: Rig, params: WalkParameters = WalkParameters(), samples: int | Non
         rotations[:, idx[f"calf_{side}"]] = _flex(hip - knee) @ pelvis_turn
         rotations[:, idx[f"foot_{side}"]] = pelvis_turn  # foot kept level
         arm = -params.arm_amplitude * deg * np.sin(ph)
-        rotations[:, idx[f"upperarm_{side}"]] = _flex(arm) @ chest_turn
-        rotations[:, idx[f"lowerarm_{side}"]] = _flex(arm + params.elbow_flexion * deg) @ chest_turn
+        # About +Z a negative angle turns the left (+X) arm down toward the body, a positive the right.
+        adduct = axis_rotation("z", (-1 if side == "l" else 1) * params.arm_adduction * deg)
+        rotations[:, idx[f"upperarm_{side}"]] = adduct @ _flex(arm) @ chest_turn
+        rotations[:, idx[f"lowerarm_{side}"]] = adduct @ _flex(arm + params.forearm_offset * deg) @ chest_turn
     # Joints the walk does not name follow their parents rigidly.
     named = {idx[k] for k in WALK_JOINTS}
     for j, p in enumerate(rig.parents):
