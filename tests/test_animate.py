@@ -141,6 +141,36 @@ def test_animate_plain_asset_from_bvh(tiny_files):
     assert validate_file(out) == []
 
 
+def test_centimetre_z_up_asset_gets_the_motion_in_its_units(tiny_files, tmp_path):
+    from pxr import UsdGeom, Vt
+
+    from usdbody.usdio.stage import stage_to_metres_yup
+
+    t = tiny_files["template"]
+    cm = tmp_path / "cm.usda"
+    cm.write_bytes(tiny_files["plain"].read_bytes())  # edit a copy: the open layer is shared in-process
+    stage = Usd.Stage.Open(str(cm))
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    k = stage_to_metres_yup(stage)
+    kinv = np.linalg.inv(k)
+    UsdGeom.Mesh(stage.GetPrimAtPath("/Tiny/Body")).GetPointsAttr().Set((t.points @ kinv[:3, :3]).astype(np.float32))
+    skel = UsdSkel.Skeleton(stage.GetPrimAtPath("/Tiny/Skeleton"))
+    skel.GetBindTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(k @ t.rig.bind_transforms @ kinv))
+    skel.GetRestTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(k @ t.rig.rest_transforms @ kinv))
+    stage.GetRootLayer().Save()
+    out_cm, out_m = tmp_path / "cm_anim.usda", tmp_path / "m_anim.usda"
+    for src, out in ((cm, out_cm), (tiny_files["plain"], out_m)):
+        assert main(["animate", str(src), "--animation", str(tiny_files["motion"]), "--out", str(out)]) == 0
+    s_cm, s_m = Usd.Stage.Open(str(out_cm)), Usd.Stage.Open(str(out_m))
+    a_cm, a_m = _anim(s_cm, "Tiny"), _anim(s_m, "Tiny")
+    for tc in TIMES:
+        local_cm = np.array(a_cm.GetTransforms(Usd.TimeCode(tc)))
+        local_m = np.array(a_m.GetTransforms(Usd.TimeCode(tc)))
+        np.testing.assert_allclose(kinv @ local_cm @ k, local_m, atol=1e-5)
+        assert np.abs(local_cm[1, 3, :3]).max() > 10  # centimetres in the file (0.4 m bone)
+
+
 def test_export_variant_flattens_one_animated_variant(tiny_files, capsys):
     anim_out = tiny_files["dir"] / "tiny_for_export.usda"
     assert main(["animate", str(tiny_files["asset"]), "--animation", str(tiny_files["motion"]), "--out",
