@@ -147,8 +147,7 @@ def test_retarget_keeps_target_bone_lengths_and_scales_root_motion(tiny_template
     rig = tiny_template.rig
     local = rig_motion(rig)
     m = mo.parse_bvh(bvh_text(rig, local), "rt.bvh")
-    big = mo.Rig(rig.joint_paths, rig.parents, rig.bind_transforms * [1, 1, 1, 1], rig.rest_transforms.copy())
-    rest = big.rest_transforms.copy()
+    rest = rig.rest_transforms.copy()
     rest[:, 3, :3] *= 1.5
     big = mo.Rig(rig.joint_paths, rig.parents, forward_kinematics(rest, rig.parents), rest)
     r = mo.retarget(m, big)

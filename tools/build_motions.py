@@ -22,8 +22,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -78,7 +76,6 @@ def main(argv=None) -> int:
         "pelvis yaw, a pelvis bob that keeps the lowest foot joint at its rest height, and forward travel "
         "along +Z. Synthetic, not motion capture. Frame N would repeat frame 0 one cycle further on."))
     print(save_stage(stage, args.out_dir / "walk_procedural.usda"))
-    np.set_printoptions(precision=3, suppress=True)
     print(f"walk: {params.frames} frames at 24 fps, {travel:.3f} m per cycle")
     return 0
 
