@@ -96,12 +96,12 @@ def female_set(sample_template):
 
 @pytest.fixture(scope="session")
 def female_model_path(tmp_path_factory):
-    """The female model fitted by the CLI (default calibration), written as USD once per session."""
+    """The female model fitted by the CLI with the paper's calibration, written as USD once per session."""
     from usdbody.cli import main
 
     out = tmp_path_factory.mktemp("model") / "female.usdc"
     assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples",
-                 str(SAMPLE / "examples_female.usdc"), "--out", str(out)]) == 0
+                 str(SAMPLE / "examples_female.usdc"), "--calibrate", "--out", str(out)]) == 0
     return out
 
 

@@ -90,6 +90,7 @@ def test_bad_fits_exit_2_and_write_nothing(tmp_path, capsys, sample_template, fe
     same = examples_io.write_examples(sample_template, BodySet([f"b{i}" for i in range(8)], ["female"] * 8,
                                                                np.repeat(female_set.points[:1], 8, 0)),
                                       tmp_path / "same.usdc")
-    _fit_fails(["--template", tpl, "--examples", str(same), "--calibrate", "none"], out, capsys, "variance")
+    _fit_fails(["--template", tpl, "--examples", str(same)], out, capsys, "variance")
     _fit_fails(["--template", tpl, "--examples", ex, "--params", "fat_percent", "shoe_size"], out, capsys, "shoe_size")
-    _fit_fails(["--template", tpl, "--examples", ex, "--bounds", "0.99", "1.01"], out, capsys, "calibrat")
+    _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "--bounds", "0.99", "1.01"], out, capsys, "calibrat")
+    _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "height~fat_percent=0"], out, capsys, "height")

@@ -78,7 +78,7 @@ class BodyShapeModel:
     """
 
     def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
-                 max_components: int | None = 25, calibration=("stature_cm~fat_percent=0",),
+                 max_components: int | None = 25, calibration=None,
                  calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS):
         self.parameters = tuple(parameters) if not isinstance(parameters, str) else (parameters,)
         self.variance = variance

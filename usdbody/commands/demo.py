@@ -73,7 +73,7 @@ def run(args) -> int:
     examples = str(samples / "examples_female.usdc")
     model = out / "female_model.usdc"
     step("fitting the calibrated female model", ["fit", "--template", template, "--examples", examples,
-                                                  "--bounds", "0.1", "10", "--out", str(model)])
+                                                  "--calibrate", "--bounds", "0.1", "10", "--out", str(model)])
     step("writing the model report", ["report", str(model), "--out", str(out / "report")])
     m, _, _ = read_model(model)
     fat, hwr = m.measurements_["fat_percent"], m.measurements_["hip_waist_ratio"]

@@ -9,13 +9,18 @@ it into a body vector (joint translation and scale through the skinning, plus di
 a PCA per component group, calibrate the sample weights (Deville-Sarndal) and regress every PCA
 coefficient on the parameters by weighted least squares.
 
---calibrate takes 'RESPONSE~REGRESSOR=SLOPE' (optionally '@INTERCEPT'), e.g. the default
-'stature_cm~fat_percent=0' makes stature and fat % uncorrelated in the weighted sample; repeat it
-for several constraints, or pass 'none'.
+--calibrate reweights the sample first (the paper's section 4). Alone it uses the paper's constraint
+'stature_cm~fat_percent=0' (stature and fat % uncorrelated in the weighted sample); it also takes
+'RESPONSE~REGRESSOR=SLOPE' (optionally '@INTERCEPT'), and repeats for several constraints. Without
+--calibrate every example weighs 1. On skewed samples the least-norm weights can be negative
+(warned); --bounds keeps them in a range. Calibration matters most for single-parameter models,
+whose slopes would otherwise absorb the sample's correlations; with several parameters the
+regression separates them anyway, and strongly unequal weights add variance (see the README).
 
 example:
   usdbody fit --template sample_assets/template.usda --examples sample_assets/examples_female.usdc \\
-      --out female_model.usda"""
+      --out female_model.usdc
+  usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc"""
 
 
 def add_arguments(p):
@@ -23,8 +28,8 @@ def add_arguments(p):
     p.add_argument("--examples", required=True, metavar="E", help="correspondence set")
     p.add_argument("--params", nargs="+", metavar="NAME", default=None,
                    help="regression parameters (default: fat_percent hip_waist_ratio stature_cm)")
-    p.add_argument("--calibrate", action="append", metavar="SPEC",
-                   help="calibration constraint (default 'stature_cm~fat_percent=0'; 'none' for none)")
+    p.add_argument("--calibrate", action="append", nargs="?", const="stature_cm~fat_percent=0", metavar="SPEC",
+                   help="calibrate the sample weights (alone: 'stature_cm~fat_percent=0'; repeatable)")
     p.add_argument("--bounds", nargs=2, type=float, metavar=("LO", "HI"),
                    help="keep calibration weights in [LO, HI] (bounded variant, e.g. 0.1 10)")
     p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
@@ -40,6 +45,7 @@ def run(args) -> int:
 
     import numpy as np
 
+    from ..errors import ParameterError
     from ..model import BodyShapeModel
     from ..regression import DEFAULT_PARAMETERS
     from ..usdio import examples as examples_io
@@ -59,8 +65,9 @@ def run(args) -> int:
     progress("reading")
     template = skel_io.read_template(args.template)
     bodies = examples_io.read_examples(args.examples, template)
-    cal = args.calibrate or ["stature_cm~fat_percent=0"]
-    cal = None if [c.lower() for c in cal] == ["none"] else tuple(cal)
+    cal = tuple(args.calibrate) if args.calibrate and [c.lower() for c in args.calibrate] != ["none"] else None
+    if args.bounds and cal is None:
+        raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
