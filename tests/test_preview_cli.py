@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -249,7 +248,8 @@ def test_errors(assets, tmp_path, capsys):
 
 
 @pytest.mark.skipif(not (SAMPLE / "template.usda").is_file(), reason="sample_assets/template.usda not built")
-def test_six_real_variants_within_five_seconds(tmp_path):
+def test_six_real_variants_side_by_side(tmp_path):
+    # The 5 s speed target is checked by benchmarks/bench_preview.py, never by a timing assert.
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.variants import ShapeVariant, write_variant_asset
 
@@ -257,7 +257,5 @@ def test_six_real_variants_within_five_seconds(tmp_path):
     shapes = [_widened(t, s) for s in (0.85, 0.95, 1.0, 1.1, 1.2, 1.3)]
     path = write_variant_asset(tmp_path / "six.usdc", t, [ShapeVariant(f"v{i}", s) for i, s in enumerate(shapes)])
     out = tmp_path / "six.png"
-    start = time.perf_counter()
     assert _run(path, "--joints", "--out", out) == 0
-    assert time.perf_counter() - start < 5.0
     assert _columns(_image(out)) == 6
