@@ -1,12 +1,15 @@
 """Timings of body-vector decomposition and joint-regressor training on MakeHuman bodies.
 
-Run: python benchmarks/bench_bodyvector.py [--source ../shared/makehuman] [--repeat 5]
+Run: python benchmarks/bench_bodyvector.py [--source sample_assets/makehuman] [--repeat 5]
 
 Prints: the template's one-off precomputation (design matrix + Cholesky factors),
 decomposing one body (13380 vertices, 53 joints) with and without the regressor,
-decomposing the 60-body sample sets (female seed 1001, male seed 2002) and fitting the
+decomposing the 60-body sample sets (female seed 1, male seed 2) and fitting the
 grouped PCA on them, reconstruction and rig_body, and the full regressor training
 (``train_for_template``: generating the training bodies + fit + held-out check).
+
+On a loaded machine OpenBLAS's threaded Cholesky can be 100x slower than single-threaded;
+compare with ``OPENBLAS_NUM_THREADS=1``.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ def timed(label: str, repeat: int, func):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--source", default=str(REPO.parent / "shared" / "makehuman"))
+    ap.add_argument("--source", default=str(REPO / "sample_assets" / "makehuman"))
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
 
@@ -50,8 +53,8 @@ def main() -> None:
     rigged = bvm.attach_regressor(template, reg)
 
     t0 = time.perf_counter()
-    women = sample_population(source, 60, "female", 1001, template=template)
-    men = sample_population(source, 60, "male", 2002, template=template)
+    women = sample_population(source, 60, "female", 1, template=template)
+    men = sample_population(source, 60, "male", 2, template=template)
     print(f"generating the sample sets (2 x 60 bodies): {time.perf_counter() - t0:.2f} s (not part of the fit)")
 
     for tpl, tag in ((rigged, "regressor"), (template, "no regressor")):

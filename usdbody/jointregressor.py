@@ -296,7 +296,9 @@ def train_for_template(source, template: Template, n_support: int = DEFAULT_SUPP
     Returns (regressor, note): the note gives the training size, the accuracy on
     held-out population bodies (seeds ``seed + 100``, ``seed + 101``) and the time.
     Returns (None, reason) when the source lacks the targets to generate bodies.
-    Deterministic; about 10-15 s.
+    Deterministic. About 6 s on an idle 2-core machine (generating 190 bodies ~4 s, the
+    fit ~1 s); when other processes compete for the cores, OpenBLAS's threaded Cholesky
+    slows down a hundredfold and the whole can take 15-30 s (OPENBLAS_NUM_THREADS=1 helps).
     """
     from .makehuman_population import sample_population
 
