@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
+
+# Byte-identical outputs need one BLAS thread: threaded OpenBLAS sums in an order that depends on
+# the thread count. Set before numpy or scipy load their BLAS; threadpoolctl covers loaded ones.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from .errors import InputError, UsdBodyError
 
@@ -70,8 +76,12 @@ def main(argv=None) -> int:
         return 2
     old = warnings.showwarning
     warnings.showwarning = _show_warning
+    import numpy  # noqa: F401  (load BLAS so the limit below applies to it)
+    from threadpoolctl import threadpool_limits
+
     try:
-        return int(args._run(args) or 0)
+        with threadpool_limits(limits=1):
+            return int(args._run(args) or 0)
     except InputError as exc:
         print(f"usdbody {args.command}: error: {exc}", file=sys.stderr)
         return 2
