@@ -27,9 +27,11 @@ SUBSET = REPO / "sample_assets" / "makehuman"
 
 @pytest.fixture(scope="module")
 def source():
-    if not (FULL / "targets" / "target.json").is_file():
-        pytest.skip(f"the population needs the full MakeHuman targets at {FULL}")
-    return MakeHumanSource(FULL)
+    # The vendored subset carries every target the generator uses; ../shared is the fallback.
+    for root in (SUBSET, FULL):
+        if (root / "targets" / "target.json").is_file():
+            return MakeHumanSource(root)
+    pytest.skip(f"the population needs the MakeHuman body targets ({SUBSET} or {FULL})")
 
 
 @pytest.fixture(scope="module")
