@@ -89,3 +89,11 @@ def test_missing_file_and_missing_skel_root(tmp_path):
     stage_io.save_stage(stage, tmp_path / "x.usda")
     with pytest.raises(UsdFormatError, match="no SkelRoot"):
         skel_io.read_template(tmp_path / "x.usda")
+
+
+def test_sample_template_rewrites_byte_for_byte(tmp_path):
+    from conftest import SAMPLE
+
+    src = SAMPLE / "template.usda"
+    out = skel_io.write_template(skel_io.read_template(src), tmp_path / "t.usda")
+    assert out.read_bytes() == src.read_bytes()

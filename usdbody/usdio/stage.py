@@ -127,12 +127,14 @@ def stage_to_metres_yup(stage: Usd.Stage) -> np.ndarray:
 
 def points_to_internal(points: np.ndarray, k: np.ndarray) -> np.ndarray:
     """points : (..., 3) in stage units -> (..., 3) metres Y-up."""
-    return np.asarray(points, dtype=np.float64) @ k[:3, :3]
+    points = np.asarray(points, dtype=np.float64)
+    return points if np.array_equal(k, np.eye(4)) else points @ k[:3, :3]
 
 
 def matrices_to_internal(m: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """m : (..., 4, 4) stage-space row-vector matrices -> metres Y-up."""
-    return np.linalg.inv(k) @ np.asarray(m, dtype=np.float64) @ k
+    """m : (..., 4, 4) stage-space row-vector matrices -> metres Y-up (untouched when already so)."""
+    m = np.asarray(m, dtype=np.float64)
+    return m if np.array_equal(k, np.eye(4)) else np.linalg.inv(k) @ m @ k
 
 
 def valid_identifier(name: str) -> bool:
