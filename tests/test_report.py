@@ -37,7 +37,7 @@ def _inputs():
 
 @pytest.fixture(scope="session")
 def models(tmp_path_factory):
-    """{"cal": path, "plain": path} of two model assets: default calibration, and none."""
+    """{"cal": path, "plain": path} of two model assets: the paper's calibration, and none."""
     from usdbody.model import BodyShapeModel
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.model import write_model
@@ -47,7 +47,7 @@ def models(tmp_path_factory):
     if tpl_path is None:
         tpl_path = skel_io.write_template(template, folder / "template.usda")
     out = {}
-    cal = BodyShapeModel().fit(template, bodies)
+    cal = BodyShapeModel(calibration=("stature_cm~fat_percent=0",)).fit(template, bodies)
     out["cal"] = write_model(cal, template, tpl_path, folder / "model.usdc")
     plain = BodyShapeModel(calibration=None, max_components=5).fit(template, bodies)
     out["plain"] = write_model(plain, template, tpl_path, folder / "plain.usdc", preview_shapes=False)

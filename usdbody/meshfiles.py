@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_text
 from .errors import InputError, OutputError, TopologyError
 
 MESH_SUFFIXES = (".obj", ".ply")
@@ -87,16 +86,5 @@ def write_obj(path, points: np.ndarray, counts: np.ndarray, indices: np.ndarray,
     idx = np.asarray(indices, dtype=np.int64) + 1
     starts = np.concatenate([[0], np.cumsum(counts)])
     lines.extend("f " + " ".join(map(str, idx[a:b])) + "\n" for a, b in zip(starts[:-1], starts[1:]))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(folder))
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.writelines(lines)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, "".join(lines))
     return path

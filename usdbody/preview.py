@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import struct
-import tempfile
 import zlib
 from dataclasses import dataclass
 from typing import Sequence
@@ -13,6 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from ._font import GLYPH_H, draw_text, text_size
+from .atomic import write_bytes
 from .errors import OutputError, ParameterError
 
 BACKGROUND = np.array([0.925, 0.925, 0.92])  # light grey, sRGB 0..1
@@ -525,34 +525,7 @@ def encode_png(image: np.ndarray) -> bytes:
 def write_png(path, image: np.ndarray) -> None:
     """Write (H, W, 3|4) uint8 ``image`` to ``path`` atomically (temp file + os.replace)."""
     data = encode_png(image)
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+        write_bytes(path, data)
     except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
-    except OSError as exc:
-        _remove_quietly(tmp)
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-
-
-def _umask() -> int:
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _remove_quietly(path: str) -> None:
-    """Delete ``path`` if it exists, ignoring errors (cleanup of a failed write)."""
-    try:
-        os.remove(path)
-    except OSError:
-        pass
+        raise OutputError(f"cannot write {os.fspath(path)}: {exc.strerror or exc}") from None

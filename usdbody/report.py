@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import csv
 import io
-import os
-import tempfile
 from pathlib import Path
+
+from .atomic import write_bytes, write_text
 
 SHORT = {"stature_cm": "stature", "neck_cm": "neck", "waist_cm": "waist", "abdomen_cm": "abdomen",
          "hip_cm": "hip", "chest_cm": "chest", "thigh_cm": "thigh", "upper_arm_cm": "upper arm",
@@ -35,20 +35,7 @@ def format_table(records, columns) -> str:
 
 def write_text_atomic(path, text: str) -> Path:
     """Write text to ``path`` through a temp file and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text(path, text)
 
 
 def write_csv(path, header, rows) -> Path:
@@ -69,22 +56,7 @@ TOP_TERMS = 15
 SKELETON_KINDS = ("translations", "scales")  # the paper's Table 1; "displacements" is Table 2
 
 
-def write_bytes_atomic(path, data: bytes) -> Path:
-    """Write bytes to ``path`` through a temp file and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+write_bytes_atomic = write_bytes
 
 
 def split_response(name: str) -> tuple:

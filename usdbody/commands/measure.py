@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 NAME = "measure"
-HELP = "measure stature, girths, hip-to-waist ratio and body-fat % (Hodgdon-Friedl)"
+HELP = "measure stature, girths, hip-to-waist ratio and body-fat %% (Hodgdon-Friedl)"
 DESCRIPTION = """Measure bodies in the template's topology and dress pose: stature; neck, natural
 waist, abdomen, hip, chest, thigh, upper-arm and calf girths (tape-style: convex hull of the part's
 cross-section); hip-to-waist ratio; body-fat % by the Hodgdon-Friedl DoD equations (the body's sex

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 NAME = "synthesize"
-HELP = "write the average body for given parameters (e.g. fat %, hip/waist, stature), rigged"
+HELP = "write the average body for given parameters (e.g. fat %%, hip/waist, stature), rigged"
 DESCRIPTION = """Synthesize the model's average body E(x) for parameter values x: no individual
 residual, so this is "a typical person" with those measurements (the sizing-parameter synthesizer
 of Seo & Magnenat-Thalmann 2003). Parameters not given take the model's calibrated sample mean.

@@ -7,7 +7,10 @@ HELP = "check a USD file with USD's validators and the project's UsdSkel rules"
 DESCRIPTION = """Check a USD file: pxr.UsdValidation's validators, then the project's rules (joint and
 transform counts, influence indices in range, weights finite/non-negative/summing to 1, unique
 joint leaf names, defaultPrim/upAxis/metersPerUnit). Variant sets on the defaultPrim are checked
-variant by variant. Exit 0 when clean, 1 on errors (and on warnings with --strict)."""
+variant by variant. Exit 0 when clean, 1 on errors (and on warnings with --strict).
+
+example:
+  usdbody validate person_shapes.usda --strict"""
 
 
 def add_arguments(p):

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom
 
+from ..atomic import atomic_path
 from ..errors import OutputError, UsdFormatError
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
@@ -49,47 +49,20 @@ def new_stage(default_prim: str | None = None, layer: Sdf.Layer | None = None) -
     return stage
 
 
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 def save_stage(stage: Usd.Stage, path) -> Path:
     """Export the stage's root layer to ``path`` atomically (temp file, then rename).
 
     Nothing is left at ``path`` (or beside it) when writing fails.
     """
-    path = check_output_path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(path.parent or "."))
-    os.close(fd)
-    try:
-        # Export writes a fresh layer with the right file format for the suffix.
-        if not stage.GetRootLayer().Export(tmp):
-            raise OutputError(f"{path}: USD could not write the file")
-        os.chmod(tmp, _umask_mode())  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return save_layer(stage.GetRootLayer(), path)
 
 
 def save_layer(layer: Sdf.Layer, path) -> Path:
-    """Like :func:`save_stage` for a bare layer."""
+    """Export a layer to ``path`` atomically; the format follows the suffix."""
     path = check_output_path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=str(path.parent or "."))
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if not layer.Export(tmp):
             raise OutputError(f"{path}: USD could not write the file")
-        os.chmod(tmp, _umask_mode())  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

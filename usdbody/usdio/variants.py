@@ -18,6 +18,7 @@ variant would override the variant's.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
@@ -179,6 +180,8 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
         raise ParameterError(f"{src_path}: no variant {variant!r} in {variant_set!r} (variants: {', '.join(names) or 'none'})")
     root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
     flat = stage.Flatten()
+    # Flatten records the source's absolute path; keep outputs independent of where files live.
+    flat.documentation = f"usdbody export-variant: {variant_set}={variant} of {Path(str(src_path)).name}"
     prim_spec = flat.GetPrimAtPath(root.GetPath())
     if variant_set in prim_spec.variantSets:
         del prim_spec.variantSets[variant_set]

@@ -1,0 +1,54 @@
+"""Atomic file output: write to a temp file beside the target, then rename over it."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+from .errors import OutputError
+
+
+def _file_mode() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def atomic_path(path, suffix: str | None = None):
+    """Yield a temp path in ``path``'s folder; on success rename it to ``path``, else remove it.
+
+    The temp name keeps ``suffix`` (default: the target's) because USD picks the file format by it.
+    A failing write leaves neither ``path`` changed nor a temp file behind.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix if suffix is None else suffix,
+                                   dir=str(folder))
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be written ({exc.strerror or exc})") from None
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, _file_mode())  # mkstemp makes 0600 files
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write bytes to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+    return Path(path)
+
+
+def write_text(path, text: str) -> Path:
+    """Write text (UTF-8, newlines as given) to ``path`` atomically."""
+    return write_bytes(path, text.encode("utf-8"))
