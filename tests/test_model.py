@@ -94,3 +94,31 @@ def test_bad_fits_exit_2_and_write_nothing(tmp_path, capsys, sample_template, fe
     _fit_fails(["--template", tpl, "--examples", ex, "--params", "fat_percent", "shoe_size"], out, capsys, "shoe_size")
     _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "--bounds", "0.99", "1.01"], out, capsys, "calibrat")
     _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "height~fat_percent=0"], out, capsys, "height")
+
+
+def test_pca_on_sixty_examples_prints_components_and_round_trips(sample_template, female_set):
+    from usdbody.bodyvector import decompose
+    from usdbody.pca import GroupedPCA
+
+    bv = decompose(sample_template, female_set.points)
+    pca = GroupedPCA().fit(bv)
+    print("\ncomponents per group (explained variance):")
+    for g in pca.groups_:
+        ratio = float(np.sum(pca.explained_variance_ratio_[g.name]))
+        print(f"  {g.name:<15} {pca.n_components_[g.name]:3d}  {100 * ratio:6.2f} %")
+        assert ratio >= 0.99 or pca.n_components_[g.name] == 25
+    coeffs, residual = pca.transform(bv)
+    back = pca.inverse_transform(coeffs, residual)
+    for part in ("translations", "scales", "displacements"):
+        assert np.abs(getattr(back, part) - getattr(bv, part)).max() < 1e-9
+
+
+def test_variant_asset_has_the_api_in_a_fresh_process(female_model_path, tmp_path):
+    out = tmp_path / "v.usda"
+    assert main(["modify", str(female_model_path), str(SAMPLE / "examples_female.usdc"), "--body", "female_002",
+                 "--variant", "a:fat_percent=30", "--out", str(out)]) == 0
+    code = ("import usdbody\nfrom pxr import Usd\n"
+            f"s = Usd.Stage.Open({str(out)!r})\np = s.GetDefaultPrim()\n"
+            "print(p.HasAPI('BodyShapeAPI'), list(p.GetAttribute('usdBody:parameterNames').Get()))\n")
+    out_text = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out_text.split(" ", 1)[0] == "True" and "fat_percent" in out_text

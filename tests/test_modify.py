@@ -133,6 +133,22 @@ def test_bad_modifications(female_model_path, tmp_path, capsys):
             "--out", out], out, capsys, "vertices")
 
 
+def test_input_is_never_changed_and_skeleton_must_match(female_model_path, tmp_path, capsys):
+    rigged = tmp_path / "b.usda"
+    assert main(["rig", EXAMPLES, "--body", "female_003", "--template", str(SAMPLE / "template.usda"),
+                 "--out", str(rigged)]) == 0
+    before = rigged.read_bytes()
+    assert main(["modify", str(female_model_path), str(rigged), "--variant", "a:fat_percent=30",
+                 "--out", str(tmp_path / "o.usda")]) == 0
+    assert rigged.read_bytes() == before
+    other = tmp_path / "default_rig.usda"
+    assert main(["import-makehuman", "--source", str(SAMPLE / "makehuman"), "--rig", "default", "--no-regressor",
+                 "--out", str(other)]) == 0
+    capsys.readouterr()
+    _fails(["modify", str(female_model_path), str(other), "--sex", "female", "--variant", "a:fat_percent=30",
+            "--out", str(tmp_path / "x.usda")], str(tmp_path / "x.usda"), capsys, "joints")
+
+
 def test_out_of_range_target_warns_and_extrapolation_can_be_forced(female_model_path, female_model, tmp_path, capsys):
     info = {p.name: p for p in female_model.parameters_}
     beyond = info["stature_cm"].maximum + 0.5
