@@ -10,6 +10,24 @@ from pathlib import Path
 from .errors import OutputError
 
 
+def check_output_path(path, suffixes) -> Path:
+    """``path`` as a writable output whose suffix is one of ``suffixes``; OutputError naming it otherwise.
+
+    Called before any work, so a command fails fast and writes nothing.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in suffixes:
+        raise OutputError(f"{path}: output must end in {' or '.join(suffixes)}, got {path.suffix or 'no suffix'!r}")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{path}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{path}: output folder {folder} is not writable")
+    if path.exists() and (path.is_dir() or not os.access(path, os.W_OK)):
+        raise OutputError(f"{path}: exists and cannot be overwritten")
+    return path
+
+
 def _file_mode() -> int:
     mask = os.umask(0o022)
     os.umask(mask)

@@ -45,22 +45,9 @@ def add_arguments(p):
 
 def check_png_path(path):
     """``path`` as a writable .png path; OutputError naming it otherwise."""
-    import os
-    from pathlib import Path
+    from ..atomic import check_output_path
 
-    from ..errors import OutputError
-
-    out = Path(path)
-    if out.suffix.lower() != ".png":
-        raise OutputError(f"{out}: output must end in .png, got {out.suffix or 'no suffix'!r}")
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"{out}: output folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"{out}: output folder {folder} is not writable")
-    if out.is_dir():
-        raise OutputError(f"{out}: is a folder")
-    return out
+    return check_output_path(path, (".png",))
 
 
 def value_label(names, values) -> str:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom
 
 from ..atomic import atomic_path
+from ..atomic import check_output_path as _check_output_path
 from ..errors import OutputError, UsdFormatError
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
@@ -16,22 +16,8 @@ TIME_CODES_PER_SECOND = 24.0
 
 
 def check_output_path(path) -> Path:
-    """Check that ``path`` can be written as a USD file before any work is done.
-
-    Raises OutputError naming the path when its suffix is not a USD one, its folder
-    does not exist or is not writable.
-    """
-    path = Path(path)
-    if path.suffix.lower() not in USD_SUFFIXES:
-        raise OutputError(f"{path}: output must end in one of {', '.join(USD_SUFFIXES)}, got {path.suffix or 'no suffix'!r}")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"{path}: output folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"{path}: output folder {folder} is not writable")
-    if path.exists() and (path.is_dir() or not os.access(path, os.W_OK)):
-        raise OutputError(f"{path}: exists and cannot be overwritten")
-    return path
+    """Check that ``path`` can be written as a USD file before any work is done (OutputError if not)."""
+    return _check_output_path(path, USD_SUFFIXES)
 
 
 def new_stage(default_prim: str | None = None, layer: Sdf.Layer | None = None) -> Usd.Stage:
