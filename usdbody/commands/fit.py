@@ -94,7 +94,7 @@ def summary(model, n, out, seconds) -> str:
                          f"(weights {c.weights.min():.3f}..{c.weights.max():.3f}, {c.n_negative} negative)")
     else:
         lines.append("  no calibration (uniform weights)")
-    lines.append("  parameters (sample range, calibrated mean +- SD):")
+    lines.append("  parameters (sample range; mean +- SD with the fit's weights):")
     for p in model.parameters_:
         lines.append(f"    {p.name:<16} {p.minimum:8.3f} .. {p.maximum:8.3f}  mean {p.mean:8.3f} +- {p.std:.3f} {p.unit}")
     r2 = model.regression_.r2

@@ -118,6 +118,6 @@ def run(args) -> int:
     print("  " + "  ".join(f"{v:16.3f}" for v in modifier.source) + "   original (source)")
     for r in results:
         cells = "  ".join(f"{m:8.3f} ({t:6.2f})" for m, t in zip(r.measured, r.target))
-        print(f"  {cells}   {r.name}" + (f"  [{r.iterations} iterations]" if args.exact else ""))
+        print(f"  {cells}   {r.name}" + (f"  [{r.iterations} iteration{'' if r.iterations == 1 else 's'}]" if args.exact else ""))
     print("  measured (target); blend shapes per_unit_<param> hold the rest-shape change per unit")
     return 0
