@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import time
 
 import numpy as np
@@ -31,7 +32,7 @@ def _best(f, repeat=3):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--source", default=os.environ.get("USDBODY_MAKEHUMAN", "/work/shared/makehuman"))
+    ap.add_argument("--source", default=os.environ.get("USDBODY_MAKEHUMAN", str(Path(__file__).resolve().parents[1] / "sample_assets" / "makehuman")))
     ap.add_argument("--count", type=int, default=60)
     ap.add_argument("--female-seed", type=int, default=1)
     ap.add_argument("--male-seed", type=int, default=2)

@@ -1,7 +1,7 @@
 """Times usdbody.anthropometry.measure on 60 MakeHuman bodies (target: at most 2 s). Plain script.
 
 Bodies: 30 women and 30 men with random macro sliders (weight and muscle 0..1, adult ages,
-heights 0.2..0.8), built from ``$USDBODY_MAKEHUMAN`` or /work/shared/makehuman.
+heights 0.2..0.8), built from ``$USDBODY_MAKEHUMAN`` or the vendored sample_assets/makehuman.
 Run: python benchmarks/bench_measure.py [--bodies 60] [--repeat 3] [--seed 0]
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import time
 
 import numpy as np
@@ -37,7 +38,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    src = MakeHumanSource(os.environ.get("USDBODY_MAKEHUMAN", "/work/shared/makehuman"))
+    src = MakeHumanSource(os.environ.get("USDBODY_MAKEHUMAN", str(Path(__file__).resolve().parents[1] / "sample_assets" / "makehuman")))
     mesh = src.base_mesh()
     t0 = time.perf_counter()
     pts, sexes = population(src, args.bodies, args.seed)

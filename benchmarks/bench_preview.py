@@ -1,6 +1,6 @@
 """Times usdbody.preview.render_views on 6 body variants x 2 views (plain script, prints timings).
 
-Uses the MakeHuman base mesh (``$USDBODY_MAKEHUMAN`` or /work/shared/makehuman) when
+Uses the MakeHuman base mesh (``$USDBODY_MAKEHUMAN`` or the vendored sample_assets/makehuman) when
 present, otherwise a generated lumpy sphere of the same triangle budget.
 Run: python benchmarks/bench_preview.py [OUT.png]
 """
@@ -8,6 +8,7 @@ Run: python benchmarks/bench_preview.py [OUT.png]
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import sys
 import time
 
@@ -59,7 +60,7 @@ def variants(pts: np.ndarray) -> list:
 
 
 def main() -> None:
-    root = os.environ.get("USDBODY_MAKEHUMAN", "/work/shared/makehuman")
+    root = os.environ.get("USDBODY_MAKEHUMAN", str(Path(__file__).resolve().parents[1] / "sample_assets" / "makehuman"))
     obj = os.path.join(root, "3dobjs", "base.obj")
     if os.path.exists(obj):
         pts, counts, idx = load_makehuman_obj(obj)

@@ -174,4 +174,4 @@ def main(root: str, out: str) -> None:
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    main(args[0] if args else "/work/shared/makehuman", args[1] if len(args) > 1 else str(REPO / "usdbody/data/landmarks.json"))
+    main(args[0] if args else str(REPO / "sample_assets" / "makehuman"), args[1] if len(args) > 1 else str(REPO / "usdbody/data/landmarks.json"))

@@ -81,7 +81,7 @@ def reference_girth(mesh, origin, normal, seed):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("root", nargs="?", default="/work/shared/makehuman")
+    ap.add_argument("root", nargs="?", default=str(Path(__file__).resolve().parents[1] / "sample_assets" / "makehuman"))
     ap.add_argument("--bodies", type=int, default=12)
     ap.add_argument("--dense", type=int, default=4)
     ap.add_argument("--seed", type=int, default=1)

@@ -172,7 +172,7 @@ class ImportReport:
 
 
 class MakeHumanSource:
-    """A folder laid out like MPFB2's data (see /work/shared/makehuman/README.md)."""
+    """A folder laid out like MPFB2's data (see sample_assets/makehuman/README.md)."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
