@@ -70,6 +70,15 @@ def test_default_rig(tmp_path):
     assert t.n_joints == 163
     assert len(set(t.rig.joint_names)) == 163
     assert main(["validate", str(out)]) == 0
+    # MakeHuman's "pelvis.L" is no valid path element: the hierarchy must survive as one tree.
+    assert int((t.rig.parents < 0).sum()) == 1
+    assert "root/pelvis_L/upperleg01_L" in t.rig.joint_paths
+    np.testing.assert_allclose(forward_kinematics(t.rig.rest_transforms, t.rig.parents), t.rig.bind_transforms,
+                               atol=1e-9)
+    from pxr import UsdSkel, Vt
+
+    ok, why = UsdSkel.Topology(Vt.TokenArray(list(t.rig.joint_paths))).Validate()
+    assert ok, why
 
 
 def test_usdskel_skinning_of_every_joint_matches_numpy(imported):

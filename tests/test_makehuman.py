@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from usdbody.types import joint_identifier
+
 from usdbody.errors import ParameterError, SourceError
 from usdbody.makehuman import (
     Macros,
@@ -167,7 +169,7 @@ def test_template_acceptance(source, templates, rig, n):
     assert tpl.points.shape == (13380, 3) and tpl.n_joints == n
     heads, tails = evaluate_placements(spec, default_human_points(source), source.vertex_groups())
     names = tpl.rig.joint_names
-    assert names == spec.bone_names and len(set(names)) == n
+    assert names == tuple(joint_identifier(b) for b in spec.bone_names) and len(set(names)) == n
     np.testing.assert_allclose(tpl.rig.bind_positions, heads, atol=1e-6)
     y = tpl.rig.bind_transforms[:, 1, :3]
     d = (tails - heads) / np.linalg.norm(tails - heads, axis=1, keepdims=True)

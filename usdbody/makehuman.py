@@ -16,7 +16,7 @@ import numpy as np
 from .errors import ParameterError, SourceError
 from .makehuman_files import N_BODY_VERTICES, BaseMesh, _add_modifier, _groups_from_ranges, _read_json, read_obj, read_target
 from .skinning import local_from_world
-from .types import Rig, Template
+from .types import Rig, Template, joint_identifier
 
 OBJ_TO_METRES = 0.1
 STRATEGIES = ("CUBE", "MEAN", "VERTEX")
@@ -150,8 +150,13 @@ class RigSpec:
 
     @property
     def joint_paths(self) -> tuple:
+        """UsdSkel joint paths: bone names made valid path elements (``pelvis.L`` -> ``pelvis_L``)."""
+        leaves = [joint_identifier(n) for n in self.bone_names]
+        if len(set(leaves)) != len(leaves):
+            dup = sorted({x for x in leaves if leaves.count(x) > 1})
+            raise SourceError(f"rig {self.name!r}: bone names {dup[:3]} collide once made valid joint names")
         paths: list[str] = []
-        for name, p in zip(self.bone_names, self.parents):
+        for name, p in zip(leaves, self.parents):
             paths.append(name if p < 0 else f"{paths[p]}/{name}")
         return tuple(paths)
 

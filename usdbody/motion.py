@@ -44,7 +44,7 @@ import numpy as np
 
 from .errors import InputError, ParameterError
 from .skinning import forward_kinematics
-from .types import Rig
+from .types import Rig, joint_identifier
 
 # --- rotations -----------------------------------------------------------------
 
@@ -224,7 +224,7 @@ def match_joints(motion: Motion, rig: Rig, joint_map: dict | None = None) -> np.
 
     joint_map : optional {source name: target name} renames applied to the source first.
     """
-    renamed = [(joint_map or {}).get(n, n) for n in motion.names]
+    renamed = [joint_identifier((joint_map or {}).get(n, n)) for n in motion.names]
     lookup = {n: i for i, n in enumerate(renamed)}
     return np.array([lookup.get(n, -1) for n in rig.joint_names], dtype=np.int64)
 
@@ -337,7 +337,9 @@ def mpfb_pose(rig: Rig, pose: dict, where: str = "pose") -> np.ndarray:
             out[bone] = a
         return out
 
-    rotations, translations = entries("bone_rotations"), entries("bone_translations")
+    # MPFB2 names bones as Blender does (pelvis.L); the rig's joints carry them as identifiers.
+    rotations = {joint_identifier(b): v for b, v in entries("bone_rotations").items()}
+    translations = {joint_identifier(b): v for b, v in entries("bone_translations").items()}
     if not any(b in names for b in list(rotations) + list(translations)):
         raise ParameterError(f"{where}: names no bone of the rig (pose bones: {', '.join(sorted(rotations)[:5])})")
     local = rig.rest_transforms.copy()

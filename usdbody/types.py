@@ -19,6 +19,15 @@ import numpy as np
 SEXES = ("female", "male")
 
 
+def joint_identifier(name: str) -> str:
+    """A bone name as a UsdSkel joint-path element: characters other than letters, digits and _
+    become _ (MakeHuman's ``pelvis.L`` becomes ``pelvis_L``), and a leading digit gets a _ prefix."""
+    import re
+
+    ident = re.sub(r"[^A-Za-z0-9_]", "_", str(name))
+    return ident if ident and not ident[0].isdigit() else "_" + ident
+
+
 def _frozen(a, dtype):
     arr = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
