@@ -175,7 +175,8 @@ def test_reference_joints_follow_the_template_rig(source):
     full = body_from_provenance(source, bs.provenance[0], full=True)
     spec = source.rig_spec("default")
     heads = evaluate_placements(spec, full, source.vertex_groups())[0]
-    order = [spec.bone_names.index(n) for n in tpl.rig.joint_names]
+    order = [tpl.rig.joint_paths.index(p) for p in spec.joint_paths]
+    order = np.argsort(order)  # spec bone order -> template joint order (here the same)
     np.testing.assert_array_equal(bs.reference_joints[0], heads[order])
 
 

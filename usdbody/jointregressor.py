@@ -227,7 +227,8 @@ def wide_bodies(source, template: Template, count: int, seed: int) -> BodySet:
 
     rig = str(template.info.get("rig", "game_engine"))
     spec = source.rig_spec(rig)
-    order = np.array([spec.bone_names.index(nm) for nm in template.rig.joint_names])
+    bones = [p.rsplit("/", 1)[-1] for p in spec.joint_paths]  # bone names as joint identifiers
+    order = np.array([bones.index(nm) for nm in template.rig.joint_names])
     mods = source.modifiers()
     candidates = set(local_modifier_names(source, "female")) | set(local_modifier_names(source, "male")) | {
         nm for nm in mods

@@ -160,10 +160,11 @@ def sample_population(
     order = np.arange(len(spec.bone_names))
     if template is not None:
         names = template.rig.joint_names
-        missing = sorted(set(names) - set(spec.bone_names))
-        if missing or len(names) != len(spec.bone_names):
+        bones = [p.rsplit("/", 1)[-1] for p in spec.joint_paths]  # bone names as joint identifiers
+        missing = sorted(set(names) - set(bones))
+        if missing or len(names) != len(bones):
             raise ParameterError(f"template joints do not match rig {rig!r} (e.g. {missing[:1] or names[:1]})")
-        order = np.array([spec.bone_names.index(n) for n in names])
+        order = np.array([bones.index(n) for n in names])
     n_body = source.base_mesh().n_body
 
     rng = np.random.default_rng(int(seed))
