@@ -36,3 +36,26 @@ def test_console_script_entry_point():
     r = subprocess.run([sys.executable, "-m", "usdbody", "validate"], capture_output=True, text=True)
     assert r.returncode == 2 and "required" in r.stderr
     assert build_parser().prog == "usdbody"
+
+
+def test_no_command_overwrites_its_inputs(tmp_path, capsys, female_model_path):
+    import shutil
+
+    from conftest import SAMPLE
+
+    tpl = shutil.copy(SAMPLE / "template.usda", tmp_path / "t.usda")
+    ex = shutil.copy(SAMPLE / "examples_female.usdc", tmp_path / "e.usdc")
+    model = shutil.copy(female_model_path, tmp_path / "m.usdc")
+    before = {p: open(p, "rb").read() for p in (tpl, ex, model)}
+    runs = [["rig", ex, "--body", "female_001", "--template", tpl, "--out", ex],
+            ["rig", ex, "--body", "female_001", "--template", tpl, "--out", tpl],
+            ["fit", "--template", tpl, "--examples", ex, "--out", tpl],
+            ["modify", model, ex, "--body", "female_001", "--variant", "a:fat_percent=30", "--out", model],
+            ["modify", model, ex, "--body", "female_001", "--variant", "a:fat_percent=30", "--out", ex],
+            ["synthesize", model, "--set", "fat_percent=30", "--out", model]]
+    for argv in runs:
+        assert main([str(a) for a in argv]) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "also an input" in err[0], err
+    for p, data in before.items():
+        assert open(p, "rb").read() == data, p

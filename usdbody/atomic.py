@@ -28,6 +28,14 @@ def check_output_path(path, suffixes) -> Path:
     return path
 
 
+def refuse_overwriting_inputs(out, *inputs) -> None:
+    """OutputError when ``out`` is one of the command's input files: a run must never change its inputs."""
+    target = Path(out).resolve()
+    for given in inputs:
+        if given and Path(given).resolve() == target:
+            raise OutputError(f"{out}: is also an input of this command; write the result to another file")
+
+
 def _file_mode() -> int:
     mask = os.umask(0o022)
     os.umask(mask)

@@ -31,9 +31,11 @@ def run(args) -> int:
     from ..types import BodySet
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
+    from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
+    refuse_overwriting_inputs(out, args.template, *args.files)
     if not (np.isfinite(args.scale) and args.scale > 0):
         raise ParameterError(f"--scale {args.scale}: expected a positive number")
     template = skel_io.read_template(args.template)

@@ -77,11 +77,13 @@ def run(args) -> int:
     from ..errors import InputError, ParameterError
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
+    from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..usdio.variants import ShapeVariant, write_variant_asset
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
+    refuse_overwriting_inputs(out, args.model, args.body, args.template)
     specs = [parse_variant_spec(s) for s in args.variant]
     names = [n for n, _ in specs]
     if len(set(names)) != len(names):
@@ -89,6 +91,7 @@ def run(args) -> int:
     if not valid_identifier(args.variant_set):
         raise ParameterError(f"--variant-set {args.variant_set!r} is not a valid USD identifier")
     model, template, template_path = load_model_and_template(args.model, args.template)
+    refuse_overwriting_inputs(out, template_path)
     bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex)
     if len(bodies) != 1:
         raise InputError(f"{args.body}: holds {len(bodies)} bodies; pick one with --body NAME")

@@ -45,9 +45,11 @@ def run(args) -> int:
     from ..skinning import skin_pose
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
+    from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
+    refuse_overwriting_inputs(out, args.body, args.template)
     template = skel_io.read_template(args.template)
     bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex)
     if len(bodies) != 1:

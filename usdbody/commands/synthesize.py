@@ -28,11 +28,13 @@ def run(args) -> int:
     from ..bodyvector import rebind
     from ..modifier import measure_params, parse_assignments
     from ..usdio import skel as skel_io
+    from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..errors import ParameterError
     from .modify import load_model_and_template
 
     out = check_output_path(args.out)
+    refuse_overwriting_inputs(out, args.model, args.template)
     if not valid_identifier(args.name):
         raise ParameterError(f"--name {args.name!r} is not a valid USD identifier")
     model, template, _ = load_model_and_template(args.model, args.template)
