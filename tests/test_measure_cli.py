@@ -80,3 +80,15 @@ def test_bad_bodies(capsys, tmp_path, sample_template):
     assert "invalid choice: 'other'" in capsys.readouterr().err
     _fails(capsys, [str(SAMPLE / "examples_female.usdc"), "--body", "nobody"], "nobody")
     _fails(capsys, [str(tmp_path / "missing.usda")], "no such file")
+    _fails(capsys, [str(SAMPLE / "template.usda"), "--sex", "female", "--all-variants"], "no variants")
+
+
+def test_geom_bind_transform_is_honoured(capsys, tmp_path, sample_template):
+    # The same body authored in centimetres with geomBindTransform scaling it back to metres.
+    g = np.diag([0.01, 0.01, 0.01, 1.0])
+    cm = sample_template.replace(points=sample_template.points * 100, geom_bind_transform=g, info={"sex": "female"})
+    path = skel_io.write_template(cm, tmp_path / "cm.usda")
+    a = _json(capsys, [str(path)])[0]
+    b = _json(capsys, [str(SAMPLE / "template.usda"), "--sex", "female"])[0]
+    for f in MEASUREMENT_FIELDS:
+        assert a[f] == pytest.approx(b[f], abs=1e-4), f

@@ -27,6 +27,7 @@ def add_arguments(p):
     v = p.add_mutually_exclusive_group()
     v.add_argument("--variant", metavar="NAME", help="measure this variant of the bodyShape variant set")
     v.add_argument("--all-variants", action="store_true", help="measure every variant")
+    p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
     p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
@@ -51,7 +52,7 @@ def run(args) -> int:
 
     template = skel_io.read_template(args.template) if args.template else None
     bodies = load_bodies(args.file, body=args.body, prim=args.prim, template=template, sex=args.sex,
-                         variant=args.variant, all_variants=args.all_variants)
+                         variant=args.variant, all_variants=args.all_variants, variant_set=args.variant_set)
     m = measure_loaded(bodies)
     records = m.as_records()
     for r, b in zip(records, bodies):

@@ -66,6 +66,18 @@ def read_variant(stage: Usd.Stage, root: Usd.Prim, variant: str, variant_set: st
         session.Clear()
 
 
+def bake_geom_bind(t: Template) -> Template:
+    """The same skinned body with its points in skeleton space and an identity geomBindTransform.
+
+    Bodies are measured, decomposed and modified in skeleton space (where the joints live), so a
+    mesh authored in other units or axes through geomBindTransform must be brought there first.
+    """
+    g = np.asarray(t.geom_bind_transform, dtype=np.float64)
+    if np.array_equal(g, np.eye(4)):
+        return t
+    return t.replace(points=t.points @ g[:3, :3] + g[3, :3], geom_bind_transform=np.eye(4))
+
+
 def load_bodies(path, *, body: str | None = None, prim: str | None = None, template: Template | None = None,
                 sex: str | None = None, variant: str | None = None, all_variants: bool = False,
                 variant_set: str = DEFAULT_VARIANT_SET) -> list:
@@ -98,12 +110,14 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
                          f"(use --prim for a prim path)")
     root = skel_io.find_skel_root(stage, prim)
     names = variant_names(stage, root, variant_set)
-    if variant and not names:
-        raise UsdFormatError(f"{path}: {root.GetPath()} has no variant set {variant_set!r}")
+    if (variant or all_variants) and not names:
+        have = list(root.GetVariantSets().GetNames())
+        raise UsdFormatError(f"{path}: {root.GetPath()} has no variant set {variant_set!r}"
+                             + (f" (it has {', '.join(have)}; pass --variant-set)" if have else " (it has no variants)"))
     chosen = names if all_variants else ([variant] if variant else [None])
     out = []
     for v in chosen:
-        t = read_variant(stage, root, v, variant_set) if v else skel_io.template_from_prim(stage, root)
+        t = bake_geom_bind(read_variant(stage, root, v, variant_set) if v else skel_io.template_from_prim(stage, root))
         if template is not None:
             skel_io.check_topology(template, t.points, t.face_vertex_counts, t.face_vertex_indices,
                                    f"{path}:{root.GetPath()}")
