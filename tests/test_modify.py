@@ -133,6 +133,22 @@ def test_bad_modifications(female_model_path, tmp_path, capsys):
             "--out", out], out, capsys, "vertices")
 
 
+def test_sex_skin_and_partial_source(female_model_path, tmp_path, capsys, sample_template):
+    male = str(SAMPLE / "examples_male.usdc")
+    _fails(["modify", str(female_model_path), male, "--body", "male_000", "--variant", "a:fat_percent=20",
+            "--out", str(tmp_path / "m.usda")], str(tmp_path / "m.usda"), capsys, "female bodies")
+    bad = sample_template.replace(joint_weights=sample_template.joint_weights * 1.5, info={"sex": "female"})
+    path = skel_io.write_template(bad, tmp_path / "bad.usda")
+    _fails(["modify", str(female_model_path), str(path), "--variant", "a:fat_percent=20",
+            "--out", str(tmp_path / "b.usda")], str(tmp_path / "b.usda"), capsys, "sum to 1.5")
+    out = tmp_path / "p.usda"
+    assert main(["modify", str(female_model_path), EXAMPLES, "--body", "female_005", "--source", "fat_percent=25",
+                 "--variant", "a:fat_percent=30", "--out", str(out)]) == 0
+    stage = Usd.Stage.Open(str(out))
+    src = list(stage.GetDefaultPrim().GetAttribute("usdBody:sourceValues").Get())
+    assert src[0] == 25 and 1.0 < src[1] < 2.0 and 130 < src[2] < 200  # the others measured
+
+
 def test_input_is_never_changed_and_skeleton_must_match(female_model_path, tmp_path, capsys):
     rigged = tmp_path / "b.usda"
     assert main(["rig", EXAMPLES, "--body", "female_003", "--template", str(SAMPLE / "template.usda"),

@@ -58,6 +58,22 @@ def measure_params(model: BodyShapeModel, template: Template, points: np.ndarray
     return np.array([m.column(p)[0] for p in model.parameter_names], dtype=np.float64)
 
 
+def check_skin(body: Template, what: str) -> None:
+    """UsdFormatError when a body's skin influences are unusable (they would be copied into every shape)."""
+    from .errors import UsdFormatError
+
+    ji, jw = body.joint_indices, body.joint_weights
+    if not np.isfinite(jw).all() or (jw < 0).any():
+        raise UsdFormatError(f"{what}: skin weights must be finite and non-negative")
+    if ji.size and (ji.min() < 0 or ji.max() >= body.n_joints):
+        raise UsdFormatError(f"{what}: joint indices must lie in [0, {body.n_joints - 1}], found "
+                             f"{int(ji.min())}..{int(ji.max())}")
+    sums = jw.sum(axis=1)
+    if np.abs(sums - 1.0).max() > 1e-5:
+        v = int(np.argmax(np.abs(sums - 1.0)))
+        raise UsdFormatError(f"{what}: skin weights of vertex {v} sum to {sums[v]:.6g}, expected 1")
+
+
 @dataclass(frozen=True, eq=False)
 class VariantResult:
     name: str
@@ -72,11 +88,21 @@ class BodyModifier:
     """One body, encoded once, modified to any number of targets."""
 
     def __init__(self, model: BodyShapeModel, template: Template, rigged: Template, sex: str,
-                 source: np.ndarray | None = None):
+                 source=None, allow_other_sex: bool = False):
+        """source : None (measure the body), (p,) values, or a mapping overriding some measured ones."""
         model.check_template(rigged, rigged.name)
+        check_skin(rigged, rigged.name)
+        model_sexes = sorted(set(model.sexes_))
+        if len(model_sexes) == 1 and sex != model_sexes[0] and not allow_other_sex:
+            raise ParameterError(f"{rigged.name}: is {sex} but the model was fitted on {model_sexes[0]} bodies "
+                                 f"(their fat % uses the {model_sexes[0]} Hodgdon equation); fit a {sex} model")
         self.model, self.template, self.rigged, self.sex = model, template, rigged, sex
         self.coefficients, self.residual = model.encode(template, rigged.points)
-        self.source = measure_params(model, template, rigged.points, sex) if source is None else np.asarray(source, float)
+        if source is None or isinstance(source, dict):
+            measured = measure_params(model, template, rigged.points, sex)
+            self.source = model.parameter_vector(source or {}, base=measured, what="--source")
+        else:
+            self.source = np.asarray(source, float)
 
     def shape_for(self, requested: np.ndarray):
         return self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)

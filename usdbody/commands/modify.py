@@ -32,7 +32,10 @@ def add_arguments(p):
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
     p.add_argument("--variant", action="append", required=True, metavar="NAME:param=value[,...]",
                    help="a variant and its target parameters (repeatable)")
-    p.add_argument("--source", metavar="param=value[,...]", help="the body's parameters (default: measured)")
+    p.add_argument("--source", metavar="param=value[,...]",
+                   help="the body's parameters; those not given are measured on the body")
+    p.add_argument("--allow-other-sex", action="store_true",
+                   help="modify a body whose sex differs from the model's examples")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex when the file does not record it")
     p.add_argument("--exact", action="store_true",
                    help="iterate until the measured result meets the targets (fat 0.2, hip/waist 0.002, 0.2 cm)")
@@ -97,8 +100,8 @@ def run(args) -> int:
         raise InputError(f"{args.body}: holds {len(bodies)} bodies; pick one with --body NAME")
     loaded = bodies[0]
     rigged = rigged_body(template, loaded)
-    source = model.parameter_vector(parse_assignments(args.source, "--source"), what="--source") if args.source else None
-    modifier = BodyModifier(model, template, rigged, loaded.sex, source)
+    source = parse_assignments(args.source, "--source") if args.source else None
+    modifier = BodyModifier(model, template, rigged, loaded.sex, source, allow_other_sex=args.allow_other_sex)
     targets = [model.parameter_vector(values, base=modifier.source, what=f"--variant {n}") for n, values in specs]
     for (n, _), x in zip(specs, targets):
         model.check_range(x, args.allow_extrapolation, what=f"--variant {n}:")
