@@ -76,7 +76,10 @@ def main(argv=None) -> int:
         return 2
     old = warnings.showwarning
     warnings.showwarning = _show_warning
-    import numpy  # noqa: F401  (load BLAS so the limit below applies to it)
+    # Load every BLAS the commands use (numpy's and scipy's own) so the limit below reaches them all.
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     try:

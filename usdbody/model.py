@@ -183,9 +183,10 @@ class BodyShapeModel:
         for v, info in zip(x, self.parameters_):
             if info.minimum <= v <= info.maximum:
                 continue
-            sds = abs(v - info.mean) / info.std if info.std > 0 else np.inf
+            with np.errstate(over="ignore", invalid="ignore"):
+                sds = float(abs(v - info.mean) / info.std) if info.std > 0 else np.inf
             msg = (f"{what} {info.name}={v:g} is outside the sample range [{info.minimum:.4g}, {info.maximum:.4g}] "
-                   f"({sds:.1f} SD from the mean {info.mean:.4g})")
+                   f"({sds:.3g} SD from the mean {info.mean:.4g})")
             if sds > EXTRAPOLATION_SDS and not allow_extrapolation:
                 raise ParameterError(f"{msg}; beyond {EXTRAPOLATION_SDS:g} SD the linear model is not trusted "
                                      f"(--allow-extrapolation to force)")

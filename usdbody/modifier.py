@@ -105,7 +105,11 @@ class BodyModifier:
             self.source = np.asarray(source, float)
 
     def shape_for(self, requested: np.ndarray):
-        return self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
+        with np.errstate(over="ignore", invalid="ignore"):
+            shape = self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
+        if not np.isfinite(shape.points).all():
+            raise ParameterError(f"targets {np.asarray(requested).tolist()} give a body with non-finite points")
+        return shape
 
     def variant(self, name: str, target: np.ndarray, exact: bool = False) -> VariantResult:
         requested = np.array(target, dtype=np.float64)

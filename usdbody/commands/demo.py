@@ -52,7 +52,10 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot be created ({exc.strerror or exc})") from None
     t0 = time.perf_counter()
     log = io.StringIO()
     steps = []
@@ -104,7 +107,9 @@ def run(args) -> int:
                                                 "--out", str(out / f"{body}_walk.png")])
             entry.update(walk=walked, walk_preview=out / f"{body}_walk.png")
         outputs.append(entry)
-    usd_files = sorted(p for p in out.glob("*.usd*"))
+    # Only what this run wrote: the folder may hold other files.
+    usd_files = sorted({Path(a) for _, argv in steps for i, a in enumerate(argv)
+                        if i and argv[i - 1] == "--out" and Path(a).suffix.startswith(".usd")})
     for p in usd_files:
         step(f"validating {p.name}", ["validate", str(p)])
     (out / "demo.log").write_text(log.getvalue())

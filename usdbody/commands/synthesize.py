@@ -40,7 +40,10 @@ def run(args) -> int:
     model, template, _ = load_model_and_template(args.model, args.template)
     values = {}
     for item in args.set:
-        values.update(parse_assignments(item, "--set"))
+        for k, v in parse_assignments(item, "--set").items():
+            if k in values:
+                raise ParameterError(f"--set: {k} is given twice")
+            values[k] = v
     base = np.array([p.mean for p in model.parameters_])
     x = model.parameter_vector(values, base=base, what="--set")
     model.check_range(x, args.allow_extrapolation, what="--set")

@@ -185,7 +185,10 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
         if sex not in SEXES:
             raise UsdFormatError(f"{where}: body {name!r} has sex {sex!r}, expected one of {', '.join(SEXES)}")
         pa = p.GetAttribute("usdbody:provenance")
-        prov.append(json.loads(pa.Get()) if pa and pa.HasAuthoredValue() else {})
+        try:
+            prov.append(json.loads(pa.Get()) if pa and pa.HasAuthoredValue() else {})
+        except (ValueError, TypeError) as exc:
+            raise UsdFormatError(f"{where}: body {name!r} has usdbody:provenance that is not JSON ({exc})") from None
         out_names.append(name)
         sexes.append(sex)
         points.append(stage_io.points_to_internal(pts, k))

@@ -171,6 +171,8 @@ def read_model(path) -> tuple:
         model = BodyShapeModel.from_arrays(d)
     except KeyError as exc:
         raise UsdFormatError(f"{path}: model data lacks {exc.args[0]!r}") from None
+    except (ValueError, TypeError, IndexError) as exc:
+        raise UsdFormatError(f"{path}: model data is inconsistent ({exc})") from None
     asset = prim.GetAttribute("usdBody:template").Get()
     tpath = (Path(path).resolve().parent / asset.path).resolve() if asset and asset.path else None
     return model, tpath, str(prim.GetAttribute("usdBody:templateChecksum").Get())
