@@ -143,8 +143,8 @@ def build_variant_stage(base: Template, variants, *, default: str | None = None,
         prim.CreateAttribute("usdBody:parameterUnits", Sdf.ValueTypeNames.StringArray,
                              variability=Sdf.VariabilityUniform).Set(Vt.StringArray([unit_of(p) for p in params]))
     if model_asset:
-        prim.CreateAttribute("usdBody:model", Sdf.ValueTypeNames.Asset,
-                             variability=Sdf.VariabilityUniform).Set(Sdf.AssetPath(model_asset))
+        prim.CreateAttribute("usdBody:model", Sdf.ValueTypeNames.String,
+                             variability=Sdf.VariabilityUniform).Set(str(model_asset))
     skel = UsdSkel.Skeleton.Define(stage, root.GetPath().AppendChild(skel_io.SKELETON_NAME))
     skel_io.author_skeleton_static(skel, base.rig)
     mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild(skel_io.MESH_NAME))
@@ -169,17 +169,60 @@ def write_variant_asset(path, base: Template, variants, **kwargs):
 
 
 def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_SET):
-    """Flatten one variant into a plain rigged asset (for tools without variant support)."""
-    from .bodies import variant_names
+    """Flatten one variant into a plain rigged asset (for tools without variant support).
+
+    The variant is selected in the session layer (the source layer stays untouched), the stage is
+    flattened, and the result is checked to reproduce the variant's rest shape and skeleton before
+    anything is written. Asset paths that Flatten made absolute (it anchors every relative path to
+    its layer) are rewritten relative to the output's folder, so the output does not depend on
+    where the files live; paths that were absolute in the source stay absolute.
+    Raises InputError subclasses for bad input, ComputationError when the flattened result differs.
+    """
+    import os
+
+    from pxr import UsdUtils
+
+    from ..errors import ComputationError, OutputError, UsdFormatError
+    from .bodies import read_variant, variant_names
+    from .motion_io import _is_relative, _relative_to, same_file
 
     out_path = stage_io.check_output_path(out_path)
+    if same_file(src_path, out_path):
+        raise OutputError(f"{out_path}: --out must differ from the input (the input keeps its variants)")
     stage = stage_io.open_stage(src_path)
     root = skel_io.find_skel_root(stage)
+    sets = list(root.GetVariantSets().GetNames())
+    if variant_set not in sets:
+        raise UsdFormatError(f"{src_path}: {root.GetPath()} has no variant set {variant_set!r}"
+                             + (f" (its variant sets: {', '.join(sets)}; pick one with --variant-set)" if sets
+                                else "; it is already a plain asset"))
     names = variant_names(stage, root, variant_set)
     if variant not in names:
         raise ParameterError(f"{src_path}: no variant {variant!r} in {variant_set!r} (variants: {', '.join(names) or 'none'})")
-    root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
-    flat = stage.Flatten()
+    expected = read_variant(stage, root, variant, variant_set)
+    # The paths Flatten will anchor: every relative asset path of every layer, made absolute.
+    anchored = set()
+    for used in stage.GetUsedLayers():
+        if used.anonymous:
+            continue
+        copy = Sdf.Layer.CreateAnonymous(Path(used.realPath or used.identifier).suffix or ".usda")
+        copy.TransferContent(used)
+
+        def record(p, layer=used):
+            if _is_relative(p):
+                a = layer.ComputeAbsolutePath(p)
+                if os.path.isabs(a):  # a search path with no file beside the layer stays as it is
+                    anchored.add(os.path.normpath(a))
+            return p
+
+        UsdUtils.ModifyAssetPaths(copy, record)
+    session = stage.GetSessionLayer()
+    with Usd.EditContext(stage, session):
+        root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
+    try:
+        flat = stage.Flatten()
+    finally:
+        session.Clear()
     # Flatten records the source's absolute path; keep outputs independent of where files live.
     flat.documentation = f"usdbody export-variant: {variant_set}={variant} of {Path(str(src_path)).name}"
     prim_spec = flat.GetPrimAtPath(root.GetPath())
@@ -188,4 +231,17 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
     prim_spec.variantSelections.clear() if hasattr(prim_spec.variantSelections, "clear") else None
     if variant_set in list(prim_spec.variantSetNameList.prependedItems):
         prim_spec.variantSetNameList.prependedItems.remove(variant_set)
+    check = Usd.Stage.Open(flat)
+    check_root = check.GetPrimAtPath(root.GetPath())
+    left = [str(p.GetPath()) for p in check.Traverse() if p.GetVariantSets().GetNames()]
+    back = skel_io.template_from_prim(check, check_root)
+    err = float(np.abs(back.points - expected.points).max()) if back.points.shape == expected.points.shape \
+        else float("inf")
+    joints_err = float(np.abs(back.rig.bind_transforms - expected.rig.bind_transforms).max()) \
+        if back.rig.bind_transforms.shape == expected.rig.bind_transforms.shape else float("inf")
+    if left or not (err <= 1e-6 and joints_err <= 1e-9):
+        raise ComputationError(f"{out_path}: the flattened asset does not reproduce variant {variant} "
+                               f"(variant sets left on {left}, points off by {err:.1e} m, bind transforms by "
+                               f"{joints_err:.1e}); nothing written")
+    _relative_to(flat, anchored, out_path.resolve().parent)
     return stage_io.save_layer(flat, out_path)
