@@ -275,3 +275,14 @@ def test_no_plots_option(models, tmp_path, capsys):
     assert not list(out.glob("*.png"))
     assert "(--no-plots)" in (out / "report.md").read_text()
     assert "(--no-plots)" in capsys.readouterr().out
+
+
+def test_a_second_report_removes_the_first_reports_stale_figures(models, tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "rep"
+    assert main(["report", str(models["cal"]), "--out", str(out)]) == 0
+    assert (out / "fig_calibration.png").is_file()
+    assert main(["report", str(models["plain"]), "--out", str(out)]) == 0
+    assert not (out / "fig_calibration.png").exists()
+    md = (out / "report.md").read_text()
+    assert all(p.name in md for p in out.glob("fig_*.png"))

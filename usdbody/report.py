@@ -279,6 +279,11 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
               "the same float64)."]
     write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
     files = ["calibration.csv", "coefficients.csv", "regression.csv", *(n for n, _ in figures), "report.md"]
+    # Figures left by an earlier report in the same folder would contradict this one.
+    drawn = {n for n, _ in figures}
+    for stale in sorted(Path(out_dir).glob("fig_*.png")):
+        if stale.name not in drawn and (stale.name == "fig_calibration.png" or stale.name.startswith("fig_component_")):
+            stale.unlink()
     return {"files": files, "figures": figures, "skipped": skipped}
 
 
