@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -94,6 +95,10 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
         from ..meshfiles import read_mesh_points
 
         pts = read_mesh_points(path, template)
+        height = float(np.ptp(pts[:, 1]))
+        if not 0.5 <= height <= 2.5:
+            warnings.warn(f"{path}: the body is {height:.3g} units tall along +Y; mesh files are read as metres, "
+                          f"Y up (convert it with `usdbody import-meshes --scale ... --up ...`)")
         return [LoadedBody(path.stem, _sex(None, sex, str(path)), pts, face_vertex_counts=template.face_vertex_counts,
                            face_vertex_indices=template.face_vertex_indices)]
     stage = stage_io.open_stage(path)
