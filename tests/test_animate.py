@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdSkel
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from conftest import SAMPLE, make_tiny_template
 from test_motion import bvh_text, rig_motion
@@ -24,14 +24,14 @@ WALK = SAMPLE / "motions" / "walk_procedural.usda"
 TIMES = (0.0, 2.0, 5.0)
 
 
-def _variant_asset(template, path, scales, blend=True):
+def _variant_asset(template, path, scales, blend=True, **kwargs):
     """A variant asset: the template as 'original' plus rebound copies scaled per axis."""
     vs = [variants_io.ShapeVariant("original", template)]
     for name, s in scales.items():
         s = np.asarray(s, dtype=float)
         vs.append(variants_io.ShapeVariant(name, rebind(template, template.points * s, template.rig.bind_positions * s)))
     shapes = {"bulge": np.random.default_rng(1).normal(scale=0.01, size=template.points.shape)} if blend else None
-    return variants_io.write_variant_asset(path, template, vs, blend_shapes=shapes)
+    return variants_io.write_variant_asset(path, template, vs, blend_shapes=shapes, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -39,22 +39,51 @@ def tiny_files(tmp_path_factory):
     d = tmp_path_factory.mktemp("anim")
     t = make_tiny_template()
     asset = _variant_asset(t, d / "tiny_variants.usda", {"tall": 1.2, "wide": [1.15, 0.95, 1.1]})
+    other_set = _variant_asset(t, d / "tiny_other_set.usda", {"tall": 1.2}, variant_set="shape")
     local = rig_motion(t.rig, 6)
     motion = save_stage(bind_motion_stage(t.rig, local, np.arange(6.0), name="Clip"), d / "clip.usda")
     plain = skel_io.write_template(t, d / "tiny_plain.usda")
     bvh = d / "clip.bvh"
     bvh.write_text(bvh_text(t.rig, local))
-    return {"dir": d, "template": t, "asset": asset, "motion": motion, "plain": plain, "bvh": bvh, "local": local}
+    return {"dir": d, "template": t, "asset": asset, "motion": motion, "plain": plain, "bvh": bvh, "local": local,
+            "other_set": other_set}
 
 
-def _stage_with(path, variant=None):
+def _stage_with(path, variant=None, variant_set="bodyShape"):
     """A fresh stage (so a fresh UsdSkel cache) with the variant chosen in its session layer."""
     stage = Usd.Stage.Open(str(path))
     if variant:
         root = stage.GetDefaultPrim()
         with Usd.EditContext(stage, stage.GetSessionLayer()):
-            root.GetVariantSets().GetVariantSet("bodyShape").SetVariantSelection(variant)
+            root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
     return stage
+
+
+def _extent(stage, path):
+    return np.array(UsdGeom.Boundable(stage.GetPrimAtPath(path)).GetExtentAttr().Get(), dtype=np.float64)
+
+
+def _check_extents(out, variants, times, root="/Tiny", mesh="/Tiny/Body", variant_set="bodyShape"):
+    """UsdSkel's skinned points at ``times`` lie inside the composed SkelRoot and Mesh extents of every
+    variant; returns, per variant, how far the points leave the input's rest extent (> 0: they do)."""
+    left_rest = {}
+    for v in variants:
+        stage = _stage_with(out, v, variant_set)
+        box, mesh_box = _extent(stage, root), _extent(stage, mesh)
+        assert np.array_equal(box, mesh_box)  # no transforms between skeleton, mesh and SkelRoot here
+        rest = np.array(UsdGeom.Mesh(stage.GetPrimAtPath(mesh)).GetPointsAttr().Get())
+        assert (rest >= box[0]).all() and (rest <= box[1]).all()  # the extent still bounds the mesh's points
+        worst, lo, hi = -np.inf, np.full(3, np.inf), np.full(3, -np.inf)
+        for t in times:
+            p = usd_skinned_points(stage, mesh, Usd.TimeCode(t))
+            assert (p >= box[0]).all() and (p <= box[1]).all(), (v, t, box, p.min(0), p.max(0))
+            worst = max(worst, float(max((rest.min(0) - p).max(), (p - rest.max(0)).max())))
+            lo, hi = np.minimum(lo, p.min(0)), np.maximum(hi, p.max(0))
+        # Not looser than needed: a face of the box is the rest's or an animated frame's (plus 0.1 mm).
+        near = np.minimum(np.abs(box[0] - np.minimum(lo, rest.min(0))), np.abs(box[1] - np.maximum(hi, rest.max(0))))
+        assert near.max() < 2e-4 / UsdGeom.GetStageMetersPerUnit(stage), (v, near)
+        left_rest[v] = worst
+    return left_rest
 
 
 def _anim(stage, root_name):
@@ -99,6 +128,13 @@ def test_animate_variants_match_numpy_skinning(tiny_files, capsys):
     np.testing.assert_allclose(roots["tall"], 1.2 * roots["original"], atol=1e-9)
     assert np.abs(roots["tall"]).max() > 0.1
     assert validate_file(out) == []
+    # Bounds over the whole clip, inside each variant (an opinion outside would override them).
+    left_rest = _check_extents(out, ("original", "tall", "wide"), np.arange(6.0))
+    assert min(left_rest.values()) > 0.05, left_rest  # the rest-pose extents would not have bounded the motion
+    layer = Sdf.Layer.FindOrOpen(str(out))
+    assert not layer.GetAttributeAtPath("/Tiny.extent") and not layer.GetAttributeAtPath("/Tiny/Body.extent")
+    boxes = {v: _extent(_stage_with(out, v), "/Tiny") for v in ("original", "tall", "wide")}
+    assert np.abs(boxes["tall"] - boxes["original"]).max() > 0.05  # each variant has its own
     # The selection the file authors is still the asset's default.
     assert Usd.Stage.Open(str(out)).GetDefaultPrim().GetVariantSets().GetVariantSet("bodyShape") \
         .GetVariantSelection() == "original"
@@ -139,6 +175,7 @@ def test_animate_plain_asset_from_bvh(tiny_files):
         assert np.abs(got[:, :3, :3] - want[i, :, :3, :3]).max() < 1e-6  # the BVH's motion, float32 quaternions
         assert np.abs(skin_pose(t, local) - usd_skinned_points(stage, "/Tiny/Body", Usd.TimeCode(tc))).max() < 1e-5
     assert validate_file(out) == []
+    assert _check_extents(out, [None], times)[None] > 0.05
 
 
 def test_centimetre_z_up_asset_gets_the_motion_in_its_units(tiny_files, tmp_path):
@@ -169,6 +206,12 @@ def test_centimetre_z_up_asset_gets_the_motion_in_its_units(tiny_files, tmp_path
         local_m = np.array(a_m.GetTransforms(Usd.TimeCode(tc)))
         np.testing.assert_allclose(kinv @ local_cm @ k, local_m, atol=1e-5)
         assert np.abs(local_cm[1, 3, :3]).max() > 10  # centimetres in the file (0.4 m bone)
+    for out in (out_cm, out_m):
+        assert _check_extents(out, [None], np.arange(6.0))[None] > 0.05 / UsdGeom.GetStageMetersPerUnit(
+            Usd.Stage.Open(str(out)))
+    # The same box: the centimetre Z-up one is the metre Y-up one in its units and axes.
+    corners = _extent(s_cm, "/Tiny") @ k[:3, :3]
+    np.testing.assert_allclose(np.sort(corners, axis=0), _extent(s_m, "/Tiny"), atol=1e-5)
 
 
 def test_export_variant_flattens_one_animated_variant(tiny_files, capsys):
@@ -217,6 +260,24 @@ def test_walk_on_makehuman_variants(tmp_path, human_template):
         lift = world[:, feet, 3, 1] - rest[feet, 3, 1]
         assert np.abs(lift.min(axis=1)).max() < 1e-6  # each variant keeps a foot on its own ground (float32 file)
     assert validate_file(out) == []
+    left_rest = _check_extents(out, ("original", "tall"), (0.0, 5.0, 9.0, 14.0, 20.0, 27.0), root="/Template",
+                               mesh="/Template/Body")
+    assert min(left_rest.values()) > 0.3, left_rest  # the walk travels well past the rest-pose box
+
+
+def test_other_variant_set_needs_and_takes_variant_set(tiny_files, capsys):
+    asset, motion = tiny_files["other_set"], tiny_files["motion"]
+    out = tiny_files["dir"] / "other_set_anim.usda"
+    assert main(["animate", str(asset), "--animation", str(motion), "--out", str(out), "--variant-set", "shape"]) == 0
+    capsys.readouterr()
+    m = read_usd_motion(motion)
+    src = Usd.Stage.Open(str(asset))
+    for v in ("original", "tall"):
+        body = read_variant(src, src.GetDefaultPrim(), v, "shape")
+        stage = _stage_with(out, v, "shape")
+        local = np.array(_anim(stage, "Tiny").GetTransforms(Usd.TimeCode(2.0)))
+        np.testing.assert_allclose(local, retarget(m, body.rig).local[2], atol=1e-6)  # each variant its own
+    _check_extents(out, ("original", "tall"), TIMES, variant_set="shape")
 
 
 def test_reference_pose_option_maps_a_tpose_bvh(tmp_path, human_template):
@@ -261,6 +322,11 @@ def _bad_cases(f):
         (["animate", a, "--animation", m, "--out", str(isdir)], "cannot be overwritten"),
         (["animate", a, "--animation", m, "--out", str(d / "missing_dir" / "x.usda")], "does not exist"),
         (["animate", a, "--animation", m, "--out", a], "must differ"),
+        (["animate", a, "--animation", m, "--out", m], "must differ from --animation"),
+        (["animate", str(f["other_set"]), "--animation", m, "--out", "{out}"],
+         "has no variant set 'bodyShape' (its variant sets: shape); pass --variant-set"),
+        (["animate", str(f["other_set"]), "--animation", m, "--out", "{out}", "--variant-set", "nope"],
+         "has no variant set 'nope' (its variant sets: shape)"),
         (["export-variant", a, "--variant", "nope", "--out", "{out}"], "no variant 'nope'"),
         (["export-variant", str(f["plain"]), "--variant", "tall", "--out", "{out}"], "no variant set"),
         (["export-variant", str(d / "nope.usda"), "--variant", "tall", "--out", "{out}"], "no such file"),
@@ -270,6 +336,7 @@ def _bad_cases(f):
 
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tiny_files, capsys, tmp_path):
     asset_bytes = tiny_files["asset"].read_bytes()
+    motion_bytes = tiny_files["motion"].read_bytes()
     for argv, message in _bad_cases(tiny_files):
         out = tmp_path / "out.usda"
         argv = [x.replace("{out}", str(out)) for x in argv]
@@ -278,4 +345,22 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(tiny_files, capsys, 
         assert message in err and len(err.splitlines()) == 1, (argv, err)
         assert not out.exists() and list(tmp_path.iterdir()) == [], argv
     assert tiny_files["asset"].read_bytes() == asset_bytes
+    assert tiny_files["motion"].read_bytes() == motion_bytes
     assert not (tiny_files["dir"] / "missing_dir").exists()
+
+
+def test_out_through_a_link_to_an_input_is_refused(tiny_files, capsys, tmp_path):
+    import os
+
+    links = tmp_path / "links"
+    links.mkdir()
+    for name, target, flag in (("asset.usda", tiny_files["asset"], None),
+                               ("motion.usda", tiny_files["motion"], "--animation")):
+        before = target.read_bytes()
+        link = links / name
+        os.symlink(target, link)
+        assert main(["animate", str(tiny_files["asset"]), "--animation", str(tiny_files["motion"]),
+                     "--out", str(link)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "must differ" in err and (flag or "input asset") in err and len(err.splitlines()) == 1, err
+        assert target.read_bytes() == before and link.is_symlink()

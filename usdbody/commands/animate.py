@@ -9,7 +9,9 @@ bound. SRC is a USD file with a SkelAnimation (joints matched to the asset's by 
 file. Each bodyShape variant gets the motion retargeted to its own skeleton: joint rotations turn
 as the source's do in the world frame, bone lengths stay the variant's, and root motion (travel,
 pelvis bob) is scaled by the variant's hip height over the source's. The asset's blend shapes stay
-bound (weights 0). The input asset is not changed.
+bound (weights 0). The SkelRoot's and the mesh's extents (per variant) become bounds of the body
+over the whole clip. The input asset is not changed. When the asset's SkelRoot has variant sets,
+--variant-set must name the one holding the body shapes.
 
 Shipped motions: sample_assets/motions/tpose.usda (the rig's MPFB2 T-pose, one frame) and
 sample_assets/motions/walk_procedural.usda (a procedural walk loop, not motion capture).
@@ -76,13 +78,15 @@ def run(args) -> int:
     import numpy as np
 
     from ..errors import InputError, ParameterError
-    from ..usdio.motion_io import animate_asset, animation_name
+    from ..usdio.motion_io import animate_asset, animation_name, same_file
     from ..usdio.stage import check_output_path
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
-    if Path(args.asset).resolve() == out.resolve():
+    if same_file(args.asset, out):
         raise InputError(f"{out}: --out must differ from the input asset (the input is never changed)")
+    if same_file(args.animation, out):
+        raise InputError(f"{out}: --out must differ from --animation (the motion file is never changed)")
     if args.root_scale is not None and not (np.isfinite(args.root_scale) and args.root_scale > 0):
         raise ParameterError(f"--root-scale must be positive, got {args.root_scale}")
     joint_map = None

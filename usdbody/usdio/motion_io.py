@@ -19,6 +19,17 @@ list the mesh's blend shapes at weight 0, so the parameter blend shapes stay bou
 (the asset's joint-less ``Sliders`` animation is kept but no longer bound). An asset without
 variants gets everything in one place.
 
+Extents. A skinned body leaves its rest-pose bounds as it moves, so the bounds are authored where
+the shape's other opinions are (inside each variant, or on the prims of a plain asset): the
+SkelRoot's and the Mesh's ``extent`` become the union, over every time sample of the clip, of
+the body skinned by usdbody's numpy skinning (padded by :data:`EXTENT_PAD` metres for float32
+storage and UsdSkel's float arithmetic). One static box rather than time-sampled extents: the
+mesh's ``points`` are not time-sampled (UsdSkel deforms them at render time), ``UsdGeom.BBoxCache``
+stops at the SkelRoot and uses its extent for the whole subtree, and a box per sample would not
+bound the poses UsdSkel interpolates between samples (rotations are slerped, so a limb's points
+travel on arcs, not between the boxes' corners), while a box for the whole clip frames and culls
+every frame in usdview and Hydra.
+
 Root motion (the joint translations a motion adds to its rest offsets: forward travel, pelvis bob)
 is scaled per variant by the ratio of hip heights (see :func:`usdbody.motion.retarget`), so a
 taller variant takes proportionally longer steps and its feet stay on the ground.
@@ -38,13 +49,25 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdUtils, Vt
 
-from ..errors import ComputationError, ParameterError, SkeletonMismatchError, UsdFormatError
+from ..errors import ComputationError, InputError, ParameterError, SkeletonMismatchError, UsdFormatError
 from ..motion import Motion, mpfb_pose, retarget
 from . import skel as skel_io
 from . import stage as stage_io
 from .bodies import DEFAULT_VARIANT_SET, read_variant, variant_names
 
 JOINT_CHANNELS = ("translations", "rotations", "scales")
+EXTENT_PAD = 1e-4  # metres added on every side of an animated extent
+
+
+def same_file(a, b) -> bool:
+    """Whether paths ``a`` and ``b`` name one file (resolved paths, or the same inode when both exist)."""
+    a, b = Path(a), Path(b)
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 # --- reading -------------------------------------------------------------------
@@ -154,12 +177,25 @@ class AnimateResult:
     root_scales: list = field(default_factory=list)
     local: list = field(default_factory=list)
     parity: float = float("nan")  # max |UsdSkel - numpy| skinning over variants and checked frames, metres
+    extents: list = field(default_factory=list)  # per variant (2, 3) min/max authored on the SkelRoot, stage units
 
 
 def animation_name(stem: str) -> str:
     """A valid prim name from a file stem (``walk_procedural`` stays; ``01 run`` -> ``_01_run``)."""
     name = re.sub(r"[^A-Za-z0-9_]", "_", stem) or "Motion"
     return name if not name[0].isdigit() else "_" + name
+
+
+def check_variant_set(root: Usd.Prim, variant_set: str, where: str) -> None:
+    """ParameterError when ``root`` has variant sets but not ``variant_set``.
+
+    Opinions authored outside the variants would hold for the default variant only (any variant
+    with its own skeleton overrides them), so the variant set must be the one with the shapes.
+    """
+    names = list(root.GetVariantSets().GetNames())
+    if names and variant_set not in names:
+        raise ParameterError(f"{where}: {root.GetPath()} has no variant set {variant_set!r} (its variant sets: "
+                             f"{', '.join(names)}); pass --variant-set with the one holding the body shapes")
 
 
 def _skeleton_of(stage: Usd.Stage, root: Usd.Prim, where: str) -> Usd.Prim:
@@ -202,10 +238,15 @@ def _copy_layer(src: Sdf.Layer) -> tuple:
 
 
 def _relative_to(layer: Sdf.Layer, made_absolute: set, folder: Path) -> None:
+    """Rewrite the asset paths of ``layer`` found in ``made_absolute`` (normalised absolute paths)
+    relative to ``folder``; every other asset path is left as it is."""
     def relative(p):
-        if p not in made_absolute:
+        if not p or not os.path.isabs(p) or os.path.normpath(p) not in made_absolute:
             return p
-        rel = os.path.relpath(p, folder)
+        try:
+            rel = os.path.relpath(os.path.normpath(p), folder).replace(os.sep, "/")
+        except ValueError:  # another drive (Windows): no relative path exists
+            return p
         return rel if rel.startswith("..") else "./" + rel
 
     UsdUtils.ModifyAssetPaths(layer, relative)
@@ -246,6 +287,8 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     """
     out_path = stage_io.check_output_path(out_path)
     where = str(asset_path)
+    if same_file(asset_path, out_path):
+        raise InputError(f"{out_path}: --out must differ from the input asset (the input is never changed)")
     if not stage_io.valid_identifier(name):
         raise ParameterError(f"animation name {name!r} is not a valid USD identifier")
     src = stage_io.open_stage(asset_path)
@@ -254,6 +297,7 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     anim_path = skel_prim.GetPath().AppendChild(name)
     if src.GetPrimAtPath(anim_path):
         raise ParameterError(f"{where}: {anim_path} already exists; pick another name with --name")
+    check_variant_set(root, variant_set, where)
     variants = variant_names(src, root, variant_set)
     bodies = [read_variant(src, root, v, variant_set) for v in variants] or [skel_io.template_from_prim(src, root)]
     joints = bodies[0].rig.joint_paths
@@ -275,6 +319,13 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
             result.local + [r.local]
         channels.append(_channels(r.local, k, where))
     blend_shapes = _blend_shape_names(root)
+    mesh_path = skel_io._skinned_mesh(root, where).GetPrim().GetPath()
+    mesh_prim = src.GetPrimAtPath(mesh_path)
+    spaces = (_space_map(skel_prim, root), _space_map(skel_prim, mesh_prim))
+    rest_spaces = (_space_map(mesh_prim, root), None)
+    pad = EXTENT_PAD / UsdGeom.GetStageMetersPerUnit(src)
+    boxes = [skinned_bounds(body, local, k, spaces, rest_spaces, pad) for body, local in zip(bodies, result.local)]
+    result.extents = [b[0] for b in boxes]
 
     layer, made_absolute = _copy_layer(src.GetRootLayer())
     stage = Usd.Stage.Open(layer)
@@ -286,19 +337,27 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath(skel_prim.GetPath())).CreateAnimationSourceRel().SetTargets([anim_path])
     root_copy = stage.GetPrimAtPath(root.GetPath())
     if variants:
+        # An extent outside the variants would override theirs; the rest-pose one is stale anyway.
+        for path in (root.GetPath(), mesh_path):
+            attr_spec = layer.GetAttributeAtPath(path.AppendProperty(UsdGeom.Tokens.extent))
+            if attr_spec:
+                attr_spec.owner.RemoveProperty(attr_spec)
         vset = root_copy.GetVariantSets().GetVariantSet(variant_set)
         spec = layer.GetPrimAtPath(root.GetPath())
         authored = dict(spec.variantSelections).get(variant_set) if spec else None
-        for v, frames in zip(variants, channels):
+        for v, frames, box in zip(variants, channels, boxes):
             vset.SetVariantSelection(v)
             with vset.GetVariantEditContext():
                 _author_channels(UsdSkel.Animation(stage.GetPrimAtPath(anim_path)), frames, times)
+                _author_extents(stage, root.GetPath(), mesh_path, box)
         if authored:
             vset.SetVariantSelection(authored)
         else:
             vset.ClearVariantSelection()
     else:
         _author_channels(anim, channels[0], times)
+        _author_extents(stage, root.GetPath(), mesh_path, boxes[0])
+    _check_extents(stage, root.GetPath(), mesh_path, variant_set, variants, boxes, where)
     stage.SetStartTimeCode(float(times[0]))
     stage.SetEndTimeCode(float(times[-1]))
     if check_frames > 0:
@@ -310,6 +369,79 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     _relative_to(layer, made_absolute, out_path.resolve().parent)
     stage_io.save_layer(layer, out_path)
     return result
+
+
+def _space_map(prim: Usd.Prim, target: Usd.Prim) -> np.ndarray | None:
+    """Row-vector 4x4 from ``prim``'s local space to ``target``'s at the default time and the authored
+    variant selection; None when it is the identity (as in usdbody's assets)."""
+    cache = UsdGeom.XformCache()
+    world = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+    m = world @ np.linalg.inv(np.array(cache.GetLocalToWorldTransform(target), dtype=np.float64))
+    return None if np.allclose(m, np.eye(4), rtol=0, atol=1e-12) else m
+
+
+def skinned_bounds(body, local: np.ndarray, k: np.ndarray, spaces=(None,), rest_spaces=None,
+                   pad: float = 0.0) -> list:
+    """Bounds of ``body`` skinned by numpy over every frame of ``local``, one (2, 3) min/max per space.
+
+    local : (T, n_joints, 4, 4) metres ; k : the stage's :func:`~usdbody.usdio.stage.stage_to_metres_yup`.
+    spaces : row-vector 4x4 maps from skeleton space (stage units) into the space of each box, None
+        for skeleton space itself. rest_spaces : when given, the un-skinned mesh points are bounded
+        too, mapped from the mesh's space by these (None: the mesh's space). pad : added on every
+        side, stage units. Returns float64 arrays.
+    """
+    from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+
+    skin = skinning_transforms(forward_kinematics(local, body.rig.parents), body.rig.bind_transforms)
+    kinv = None if np.array_equal(k, np.eye(4)) else np.linalg.inv(k)[:3, :3]
+    lo = np.full((len(spaces), 3), np.inf)
+    hi = np.full((len(spaces), 3), -np.inf)
+
+    def add(p, maps):
+        p = p if kinv is None else p @ kinv
+        for i, m in enumerate(maps):
+            q = p if m is None else p @ m[:3, :3] + m[3, :3]
+            lo[i] = np.minimum(lo[i], q.min(axis=0))
+            hi[i] = np.maximum(hi[i], q.max(axis=0))
+
+    for s in skin:
+        add(linear_blend_skinning(body.points, body.joint_indices, body.joint_weights, s, body.geom_bind_transform),
+            spaces)
+    if rest_spaces is not None:
+        add(body.points, rest_spaces)
+    return [np.stack([lo[i] - pad, hi[i] + pad]) for i in range(len(spaces))]
+
+
+def _extent_value(box: np.ndarray) -> Vt.Vec3fArray:
+    """float32 extent that still contains the float64 ``box`` (rounded outwards)."""
+    lo, hi = box.astype(np.float32), box.astype(np.float32)
+    lo = np.where(lo[0] > box[0], np.nextafter(lo[0], np.float32(-np.inf)), lo[0])
+    hi = np.where(hi[1] < box[1], np.nextafter(hi[1], np.float32(np.inf)), hi[1])
+    return Vt.Vec3fArray.FromNumpy(np.stack([lo, hi]).astype(np.float32))
+
+
+def _author_extents(stage: Usd.Stage, root_path, mesh_path, boxes) -> None:
+    """The SkelRoot's and the Mesh's extent, at the current edit target."""
+    UsdGeom.Boundable(stage.GetPrimAtPath(root_path)).CreateExtentAttr().Set(_extent_value(boxes[0]))
+    UsdGeom.Boundable(stage.GetPrimAtPath(mesh_path)).CreateExtentAttr().Set(_extent_value(boxes[1]))
+
+
+def _check_extents(stage: Usd.Stage, root_path, mesh_path, variant_set: str, variants, boxes, where: str) -> None:
+    """UsdFormatError when a composed extent is not the one authored (a stronger opinion overrides it)."""
+    session = stage.GetSessionLayer()
+    root = stage.GetPrimAtPath(root_path)
+    for v, box in zip(variants or [None], boxes):
+        if v:
+            with Usd.EditContext(stage, session):
+                root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(v)
+        try:
+            for path, b in zip((root_path, mesh_path), box):
+                got = UsdGeom.Boundable(stage.GetPrimAtPath(path)).GetExtentAttr().Get()
+                if got is None or not np.array_equal(np.array(got), np.array(_extent_value(b))):
+                    raise UsdFormatError(f"{where}: {path}.extent{f' of variant {v}' if v else ''} is overridden "
+                                         f"by a stronger opinion (a sublayer?); the animated bounds cannot be set")
+        finally:
+            session.Clear()
 
 
 def skinning_parity(stage: Usd.Stage, root_path, variant_set: str, variants, bodies, locals_, times,
