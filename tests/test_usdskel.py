@@ -43,26 +43,68 @@ def test_written_template_validates(tiny_template, tmp_path):
     assert not [f for f in findings if f.severity == "error"], [str(f) for f in findings]
 
 
-def test_centimetre_z_up_stage_reads_as_metres_y_up(tiny_template, tmp_path):
-    path = skel_io.write_template(tiny_template, tmp_path / "m.usda")
-    stage = Usd.Stage.Open(str(path))
-    # Re-express the asset in centimetres, Z-up: p_z = p_y @ inv(K) with K the reader's conversion.
+def test_centimetre_z_up_stage_reads_as_metres_y_up(tmp_path):
+    """A hand-written cm, Z-up asset; expectations from first principles, not from the reader's matrix.
+
+    Z-up (x, y, z) is Y-up (x, z, -y): up stays up, and +y (towards the back in Z-up) becomes -z.
+    """
+    from pxr import Gf, UsdSkel, Vt
+
+    from conftest import translate
+
+    stage = Usd.Stage.CreateNew(str(tmp_path / "cm.usda"))
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
-    k = stage_io.stage_to_metres_yup(stage)
-    kinv = np.linalg.inv(k)
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Tiny/Body"))
-    mesh.GetPointsAttr().Set((tiny_template.points @ kinv[:3, :3]).astype(np.float32))
-    sk = stage.GetPrimAtPath("/Tiny/Skeleton")
-    from pxr import UsdSkel, Vt
-    s = UsdSkel.Skeleton(sk)
-    s.GetBindTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(k @ tiny_template.rig.bind_transforms @ kinv))
-    s.GetRestTransformsAttr().Set(Vt.Matrix4dArray.FromNumpy(k @ tiny_template.rig.rest_transforms @ kinv))
-    stage.GetRootLayer().Export(str(tmp_path / "cm.usda"))
+    root = UsdSkel.Root.Define(stage, "/Body")
+    stage.SetDefaultPrim(root.GetPrim())
+    skel = UsdSkel.Skeleton.Define(stage, "/Body/Skeleton")
+    skel.CreateJointsAttr(["hips", "hips/head"])
+    hips = Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, 100))  # 1 m up
+    # The head: 50 cm further up, 10 cm along +x, 20 cm along +y, and turned +90 degrees about Z-up's up
+    # axis (row vectors: x -> y, y -> -x).
+    head_local = Gf.Matrix4d((0, 1, 0, 0), (-1, 0, 0, 0), (0, 0, 1, 0), (10, 20, 50, 1))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray([hips, head_local * hips]))
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray([hips, head_local]))
+    mesh = UsdGeom.Mesh.Define(stage, "/Body/Mesh")
+    mesh.CreatePointsAttr([(0, 0, 100), (0, -50, 0), (20, 0, 0), (0, 30, 40)])
+    mesh.CreateFaceVertexCountsAttr([4])
+    mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    binding.CreateJointIndicesPrimvar(False, 1).Set([0, 0, 1, 1])
+    binding.CreateJointWeightsPrimvar(False, 1).Set([1.0] * 4)
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, -4, 2)))
+    stage.GetRootLayer().Save()
+
     back = skel_io.read_template(tmp_path / "cm.usda")
-    assert kinv[0, 0] == pytest.approx(100.0)
-    np.testing.assert_allclose(back.points, tiny_template.points, atol=1e-5)
-    np.testing.assert_allclose(back.rig.bind_transforms, tiny_template.rig.bind_transforms, atol=1e-9)
+    np.testing.assert_allclose(back.points, [(0, 1, 0),         # 100 cm up -> 1 m up (+y)
+                                             (0, 0, 0.5),       # 50 cm towards -y (front) -> +z 0.5 m
+                                             (0.2, 0, 0),       # x is unchanged
+                                             (0, 0.4, -0.3)], atol=1e-7)
+    assert list(back.rig.joint_paths) == ["hips", "hips/head"]
+    np.testing.assert_array_equal(back.rig.parents, [-1, 0])
+    bind, rest = back.rig.bind_transforms, back.rig.rest_transforms
+    np.testing.assert_allclose(bind[0], translate([0, 1, 0]), atol=1e-12)
+    # Head in skeleton space: (10, 20, 150) cm Z-up -> (0.1, 1.5, -0.2) m Y-up.
+    np.testing.assert_allclose(bind[1, 3], [0.1, 1.5, -0.2, 1], atol=1e-12)
+    np.testing.assert_allclose(rest[1, 3], [0.1, 0.5, -0.2, 1], atol=1e-12)
+    # A turn about the up axis stays a turn about the up axis: Y-up x -> Z-up x -> Z-up y -> Y-up -z;
+    # Y-up y (up) stays; Y-up z = Z-up -y -> Z-up x -> Y-up x.
+    turn = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
+    np.testing.assert_allclose(bind[1, :3, :3], turn, atol=1e-12)
+    np.testing.assert_allclose(rest[1, :3, :3], turn, atol=1e-12)
+    np.testing.assert_allclose(back.geom_bind_transform[3], [0, 0.02, 0.04, 1], atol=1e-12)
+
+    # Any point moved by the head's transform in the file, then converted, lands where the converted
+    # point moved by the converted transform does.
+    def to_m_yup(p):
+        p = np.asarray(p, dtype=np.float64) / 100.0
+        return np.stack([p[..., 0], p[..., 2], -p[..., 1]], -1)
+
+    cm = np.array([(3.0, -7.0, 11.0, 1.0), (-20.0, 5.0, 130.0, 1.0)])
+    in_file = (cm @ np.array(head_local * hips))[:, :3]
+    converted = np.c_[to_m_yup(cm[:, :3]), np.ones(2)] @ bind[1]
+    np.testing.assert_allclose(to_m_yup(in_file), converted[:, :3], atol=1e-12)
 
 
 def test_usdskel_skinning_matches_numpy(tiny_template, tmp_path):

@@ -6,12 +6,15 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 
 from . import stage as stage_io
 
 ERROR, WARNING = "error", "warning"
 WEIGHT_SUM_TOLERANCE = 1e-5  # jointWeights are float32 in USD
+EXTENT_TOLERANCE = 1e-5  # relative to the extent's diagonal; extents and points are float32
+SINGULAR_DET = 1e-12
+REST_BIND_TOLERANCE = 1e-4  # per matrix entry, rest pose composed to skeleton space vs bindTransforms
 
 
 @dataclass(frozen=True)
@@ -32,14 +35,15 @@ class Rule:
     name: str
     description: str
     check: Callable[[Usd.Stage], list]
+    per_variant: bool = True  # False: the rule reads the layers, not the composed stage, so one pass is enough
 
 
 RULES: list[Rule] = []
 
 
-def rule(description: str):
+def rule(description: str, per_variant: bool = True):
     def register(fn):
-        RULES.append(Rule(fn.__name__, description, fn))
+        RULES.append(Rule(fn.__name__, description, fn, per_variant))
         return fn
 
     return register
@@ -178,6 +182,215 @@ def extents(stage):
     return out
 
 
+def _prims(stage, schema):
+    return [p for p in stage.Traverse() if p.IsA(schema)]
+
+
+def _values(attr, dtype=np.float64) -> np.ndarray | None:
+    """The attribute's default value as an array, or None when it has none."""
+    value = attr.Get() if attr and attr.HasAuthoredValue() else None
+    return None if value is None else np.asarray(value, dtype=dtype)
+
+
+def _joint_problems(joints) -> list:
+    """Why a Skeleton's joints tokens are not a valid, parent-first hierarchy of relative prim paths."""
+    tokens = [str(j) for j in joints]
+    problems = []
+    for i, t in enumerate(tokens):
+        if not t or t.startswith("/") or not all(Sdf.Path.IsValidIdentifier(e) for e in t.split("/")):
+            problems.append(f"joint {i} {t!r} is not a relative path of identifiers")
+    if problems:
+        return problems
+    index = {t: i for i, t in enumerate(tokens)}
+    for i, t in enumerate(tokens):
+        parent = str(Sdf.Path(t).GetParentPath())
+        if parent in ("", "."):
+            continue
+        if parent not in index:
+            problems.append(f"joint {i} {t!r}: its parent {parent!r} is not in joints")
+        elif index[parent] > i:
+            problems.append(f"joint {i} {t!r}: its parent {parent!r} comes later (joint {index[parent]})")
+    ok, why = UsdSkel.Topology(Vt.TokenArray(tokens)).Validate()
+    if not ok and not problems:
+        problems.append(why)
+    return problems
+
+
+@rule("Skeleton joints are relative paths of identifiers (no 'pelvis.L'), each joint's parent listed before it.")
+def joint_paths(stage):
+    out = []
+    for skel in _skeletons(stage):
+        problems = _joint_problems(skel.GetJointsAttr().Get() or [])
+        if problems:
+            more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
+            out.append(_f("joint_paths", skel.GetPath(), "; ".join(problems[:3]) + more))
+    return out
+
+
+@rule("Skeleton bindTransforms are finite and invertible; restTransforms composed down the hierarchy "
+      "give the bindTransforms (warning).")
+def bind_transforms_invertible(stage):
+    out = []
+    for skel in _skeletons(stage):
+        joints = [str(j) for j in skel.GetJointsAttr().Get() or []]
+        bind = _values(skel.GetBindTransformsAttr())
+        if bind is None or bind.shape != (len(joints), 4, 4) or not len(joints):
+            continue  # joint_transform_counts reports it
+        finite = np.isfinite(bind).all(axis=(1, 2))
+        det = np.zeros(len(bind))
+        det[finite] = np.linalg.det(bind[finite])
+        bad = np.flatnonzero(~finite | (np.abs(det) <= SINGULAR_DET))
+        if bad.size:
+            names = [joints[i] for i in bad[:3]]
+            out.append(_f("bind_transforms_invertible", skel.GetPath(),
+                          f"{bad.size} bindTransforms are non-finite or singular (|det| <= {SINGULAR_DET:g}): {names}"))
+            continue
+        rest = _values(skel.GetRestTransformsAttr())
+        if rest is None or rest.shape != bind.shape or not np.isfinite(rest).all() or _joint_problems(joints):
+            continue
+        parents = UsdSkel.Topology(Vt.TokenArray(joints)).GetParentIndices()
+        world = np.empty_like(rest)
+        for j, p in enumerate(parents):
+            world[j] = rest[j] if p < 0 else rest[j] @ world[p]  # row vectors: local, then the parent's
+        err = np.abs(world - bind).max(axis=(1, 2))
+        off = np.flatnonzero(err > REST_BIND_TOLERANCE)
+        if off.size:
+            worst = int(np.argmax(err))
+            out.append(_f("bind_transforms_invertible", skel.GetPath(),
+                          f"restTransforms composed through the hierarchy differ from bindTransforms for "
+                          f"{off.size} joints (worst {joints[worst]!r}: {err[worst]:.3g})", WARNING))
+    return out
+
+
+@rule("Mesh points and BlendShape offsets are finite.")
+def finite_points(stage):
+    out = []
+    for p in stage.Traverse():
+        if p.IsA(UsdGeom.Mesh):
+            attrs = [UsdGeom.Mesh(p).GetPointsAttr()]
+        elif p.IsA(UsdSkel.BlendShape):
+            bs = UsdSkel.BlendShape(p)
+            attrs = [bs.GetOffsetsAttr(), bs.GetNormalOffsetsAttr()]
+        else:
+            continue
+        for attr in attrs:
+            v = _values(attr)
+            if v is None or not v.size:
+                continue
+            bad = np.flatnonzero(~np.isfinite(v.reshape(len(v), -1)).all(axis=1))
+            if bad.size:
+                out.append(_f("finite_points", attr.GetPath(),
+                              f"{bad.size} non-finite values (first at index {int(bad[0])})"))
+    return out
+
+
+@rule("A Mesh's authored extent contains all its points (warning).")
+def extent_bounds_points(stage):
+    out = []
+    for p in _prims(stage, UsdGeom.Mesh):
+        mesh = UsdGeom.Mesh(p)
+        ext, pts = _values(mesh.GetExtentAttr()), _values(mesh.GetPointsAttr())
+        if ext is None or pts is None or not len(pts) or not np.isfinite(pts).all():
+            continue
+        if ext.shape != (2, 3) or not np.isfinite(ext).all():
+            out.append(_f("extent_bounds_points", p.GetPath(), f"malformed extent {ext.tolist()}", WARNING))
+            continue
+        tol = EXTENT_TOLERANCE * max(float(np.linalg.norm(ext[1] - ext[0])), 1e-6)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        if (lo < ext[0] - tol).any() or (hi > ext[1] + tol).any():
+            outside = int(((pts < ext[0] - tol) | (pts > ext[1] + tol)).any(axis=1).sum())
+            out.append(_f("extent_bounds_points", p.GetPath(),
+                          f"{outside} points outside the authored extent {ext.tolist()} "
+                          f"(points span {lo.tolist()} to {hi.tolist()})", WARNING))
+    return out
+
+
+def _blend_shape_meshes(stage) -> dict:
+    """BlendShape path -> the number of points of the Mesh that targets it."""
+    n = {}
+    for p in _prims(stage, UsdGeom.Mesh):
+        rel = UsdSkel.BindingAPI(p).GetBlendShapeTargetsRel() if p.HasAPI(UsdSkel.BindingAPI) else None
+        targets = rel.GetForwardedTargets() if rel else []
+        if targets:
+            count = len(UsdGeom.Mesh(p).GetPointsAttr().Get() or [])
+            for t in targets:
+                n.setdefault(t, count)
+    return n
+
+
+@rule("A BlendShape has one offset per pointIndices entry (per mesh point when pointIndices is not authored), "
+      "pointIndices in range of the mesh's points.")
+def blend_shape_offsets(stage):
+    out = []
+    shapes = _prims(stage, UsdSkel.BlendShape)
+    n_points = _blend_shape_meshes(stage) if shapes else {}
+    for p in shapes:
+        bs = UsdSkel.BlendShape(p)
+        offsets = bs.GetOffsetsAttr().Get()
+        n_off = len(offsets) if offsets is not None else 0
+        n = n_points.get(p.GetPath())
+        if n is None:  # not targeted: the enclosing Mesh, if any
+            anc = p.GetParent()
+            while anc and not anc.IsPseudoRoot() and not anc.IsA(UsdGeom.Mesh):
+                anc = anc.GetParent()
+            n = len(UsdGeom.Mesh(anc).GetPointsAttr().Get() or []) if anc and anc.IsA(UsdGeom.Mesh) else None
+        normals = bs.GetNormalOffsetsAttr().Get() if bs.GetNormalOffsetsAttr().HasAuthoredValue() else None
+        if normals is not None and len(normals) != n_off:
+            out.append(_f("blend_shape_offsets", p.GetPath(), f"{len(normals)} normalOffsets for {n_off} offsets"))
+        idx = _values(bs.GetPointIndicesAttr(), np.int64)
+        if idx is not None:
+            if len(idx) != n_off:
+                out.append(_f("blend_shape_offsets", p.GetPath(), f"{n_off} offsets for {len(idx)} pointIndices"))
+            bad = (idx < 0) | (idx >= n) if n is not None else idx < 0
+            if bad.any():
+                rng = f"[0, {n - 1}]" if n is not None else "[0, ...)"
+                out.append(_f("blend_shape_offsets", p.GetPath(),
+                              f"{int(bad.sum())} pointIndices outside {rng} (first {int(idx[bad][0])})"))
+        elif n is not None and n_off != n:
+            out.append(_f("blend_shape_offsets", p.GetPath(),
+                          f"{n_off} offsets for a mesh of {n} points and no pointIndices"))
+    return out
+
+
+def _has_opinion(layer, spec) -> bool:
+    """A property spec that authors a value: a default or time samples, or relationship targets."""
+    if isinstance(spec, Sdf.AttributeSpec):
+        return spec.HasDefaultValue() or layer.GetNumTimeSamplesForPath(spec.path) > 0
+    if isinstance(spec, Sdf.RelationshipSpec):
+        t = spec.targetPathList
+        return bool(t.isExplicit or t.prependedItems or t.appendedItems or t.addedItems or t.deletedItems)
+    return False
+
+
+def _variant_properties(prim_spec, label="", out=None) -> list:
+    """(variant label, property spec) for every property authored inside a variant, nested ones included."""
+    out = [] if out is None else out
+    if label:
+        out.extend((label, prop) for prop in prim_spec.properties)
+    for vs_name, vset in prim_spec.variantSets.items():
+        for v_name, variant in vset.variants.items():
+            sel = f"{vs_name}={v_name}"
+            _variant_properties(variant.primSpec, f"{label}, {sel}" if label else sel, out)
+    for child in prim_spec.nameChildren:
+        _variant_properties(child, label, out)
+    return out
+
+
+@rule("No property authored inside a variant is also authored outside it in the root layer "
+      "(the outside opinion is stronger, so the variant's would be ignored).", per_variant=False)
+def variant_overridden(stage):
+    out = []
+    layer = stage.GetRootLayer()
+    for label, prop in _variant_properties(layer.pseudoRoot):
+        outside = prop.path.StripAllVariantSelections()
+        spec = layer.GetPropertyAtPath(outside)
+        if spec and _has_opinion(layer, spec) and _has_opinion(layer, prop):
+            out.append(Finding("variant_overridden", ERROR, str(outside),
+                               f"authored in variant {label} and also outside it; the opinion outside the "
+                               f"variant wins, so the variant's value is ignored", label))
+    return out
+
+
 def _usd_validators(stage) -> list:
     registry = UsdValidation.ValidationRegistry()
     validators = [v for v in registry.GetOrLoadAllValidators()
@@ -219,6 +432,8 @@ def validate_stage(stage: Usd.Stage, all_variants: bool = True) -> list:
                 stage.GetPrimAtPath(path).GetVariantSets().GetVariantSet(vs_name).SetVariantSelection(v)
             try:
                 for r in RULES:
+                    if not r.per_variant:
+                        continue
                     for f in r.check(stage):
                         findings.append(Finding(f.rule, f.severity, f.path, f.message, f"{vs_name}={v}"))
             finally:
