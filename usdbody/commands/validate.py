@@ -17,7 +17,7 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("file", help="USD file (.usda, .usdc, .usd)")
+    p.add_argument("file", nargs="?", help="USD file (.usda, .usdc, .usd)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
 
@@ -29,6 +29,10 @@ def run(args) -> int:
         for r in RULES:
             print(f"{r.name}: {r.description}")
         return 0
+    if not args.file:
+        from ..errors import InputError
+
+        raise InputError("a USD file to validate is required (or --rules)")
     findings = validate_file(args.file)
     for f in findings:
         print(f)
