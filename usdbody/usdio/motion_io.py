@@ -21,9 +21,11 @@ variants gets everything in one place.
 
 Extents. A skinned body leaves its rest-pose bounds as it moves, so the bounds are authored where
 the shape's other opinions are (inside each variant, or on the prims of a plain asset): the
-SkelRoot's and the Mesh's ``extent`` become the union, over every time sample of the clip, of
-the body skinned by usdbody's numpy skinning (padded by :data:`EXTENT_PAD` metres for float32
-storage and UsdSkel's float arithmetic). One static box rather than time-sampled extents: the
+SkelRoot's and the Mesh's ``extent`` become the union of the rest shape (the mesh's ``points``,
+which a Mesh's extent must hold) and the body skinned by usdbody's numpy skinning at every time
+sample of the clip, padded by :data:`EXTENT_PAD` metres for float32 storage and UsdSkel's float
+arithmetic (on the sample walk, UsdSkel's points at quarter frames stay inside the box too, but
+between samples that is not guaranteed). One static box rather than time-sampled extents: the
 mesh's ``points`` are not time-sampled (UsdSkel deforms them at render time), ``UsdGeom.BBoxCache``
 stops at the SkelRoot and uses its extent for the whole subtree, and a box per sample would not
 bound the poses UsdSkel interpolates between samples (rotations are slerped, so a limb's points
