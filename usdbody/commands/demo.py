@@ -12,7 +12,7 @@ them with the procedural walk, draw previews, validate every USD file, and write
 example:
   usdbody demo --out demo"""
 
-BODIES = ("female_007", "female_031")
+N_BODIES = 2
 
 
 def add_arguments(p):
@@ -85,7 +85,7 @@ def run(args) -> int:
     hwr_lo, hwr_hi = _weighted_percentile(hwr, w, 10), _weighted_percentile(hwr, w, 90)
     walk = sorted((samples / "motions").glob("*walk*.usd*"))
     outputs = []
-    for body in BODIES:
+    for body in _typical_bodies(m, fat_lo, fat_hi):
         rigged = out / f"{body}_rigged.usda"
         step(f"rigging {body}", ["rig", examples, "--body", body, "--template", template, "--out", str(rigged)])
         stature = _measured(step, rigged)
@@ -116,6 +116,15 @@ def run(args) -> int:
     _write_index(out, model, outputs, (fat_lo, fat_hi, hwr_lo, hwr_hi), walk, usd_files, time.perf_counter() - t0)
     print(f"[{time.perf_counter() - t0:5.1f} s] done: open {out / 'index.md'}")
     return 0
+
+
+def _typical_bodies(model, fat_lo, fat_hi):
+    """The N_BODIES sample bodies nearest the middle of the fat range, so both directions show."""
+    import numpy as np
+
+    fat = model.measurements_["fat_percent"]
+    order = np.argsort(np.abs(fat - 0.5 * (fat_lo + fat_hi)), kind="stable")
+    return [model.body_names_[i] for i in order[:N_BODIES]]
 
 
 def _weighted_percentile(x, w, q):
