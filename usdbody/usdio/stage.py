@@ -60,8 +60,10 @@ def open_stage(path) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
-        first = str(exc).strip().splitlines()
-        raise UsdFormatError(f"{path}: not a readable USD file ({first[-1].strip() if first else 'unknown error'})") from None
+        lines = str(exc).strip().splitlines()
+        # Keep USD's own words, not the C++ function and source line in front of them.
+        why = lines[-1].strip().rsplit(" : ", 1)[-1].strip("'") if lines else "unknown error"
+        raise UsdFormatError(f"{path}: not a readable USD file ({why})") from None
     if stage is None:
         raise UsdFormatError(f"{path}: not a readable USD file")
     return stage
