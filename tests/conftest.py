@@ -116,3 +116,16 @@ def female_model(female_model_path):
     from usdbody.usdio.model import read_model
 
     return read_model(female_model_path)[0]
+
+
+def assert_cli_fails(argv, out, capsys, *needles) -> str:
+    """Run the CLI in-process: exit 2, one line on stderr holding every needle, nothing at ``out``."""
+    from usdbody.cli import main
+
+    assert main([str(a) for a in argv]) == 2, argv
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    for n in needles:
+        assert n in err, err
+    assert out is None or not os.path.exists(out)
+    return err

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
-from conftest import SAMPLE
+from conftest import SAMPLE, assert_cli_fails
 from usdbody.cli import main
 from usdbody.meshfiles import write_obj
 from usdbody.usdio import examples as examples_io
@@ -76,12 +76,7 @@ def test_obj_round_trip_through_import_meshes(tmp_path, template):
 
 
 def _fails(argv, out, capsys, *needles):
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for n in needles:
-        assert n in err, err
-    assert not os.path.exists(out)
+    assert_cli_fails(argv, out, capsys, *needles)
 
 
 def test_bad_mesh_files(tmp_path, template, capsys):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pxr import Usd
 
-from conftest import SAMPLE, random_pose
+from conftest import SAMPLE, assert_cli_fails, random_pose
 from usdbody.cli import main
 from usdbody.makehuman import MakeHumanSource, default_human_points, evaluate_placements
 from usdbody.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
@@ -106,12 +106,7 @@ def _broken_copy(tmp_path):
 
 
 def _fails(argv, out, capsys, *needles):
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for n in needles:
-        assert n in err, err
-    assert not os.path.exists(out)
+    assert_cli_fails(argv, out, capsys, *needles)
     folder = os.path.dirname(out) or "."
     assert not os.path.isdir(folder) or not [p for p in os.listdir(folder) if p.startswith(".t.")]
 
