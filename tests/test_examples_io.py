@@ -115,3 +115,18 @@ def test_reader_names_the_offending_body(tmp_path, template):
     small = template.replace(points=template.points[:100])
     with pytest.raises(TopologyError, match="body 'x'.*13380 vertices"):
         examples_io.read_examples(path, small)
+
+
+def test_repeated_body_names_in_a_set_are_refused(tmp_path, template):
+    from pxr import Usd
+
+    from usdbody.errors import UsdFormatError
+    from usdbody.types import BodySet
+
+    bodies = BodySet(["a", "b"], ["female", "female"], np.stack([template.points, template.points + 0.01]))
+    path = examples_io.write_examples(template, bodies, tmp_path / "s.usda")
+    stage = Usd.Stage.Open(str(path))
+    stage.GetPrimAtPath("/Examples/b").GetAttribute("usdbody:name").Set("a")
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdFormatError, match="both named 'a'"):
+        examples_io.read_examples(path, template)

@@ -94,6 +94,8 @@ def test_bad_fits_exit_2_and_write_nothing(tmp_path, capsys, sample_template, fe
     _fit_fails(["--template", tpl, "--examples", ex, "--params", "fat_percent", "shoe_size"], out, capsys, "shoe_size")
     _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "--bounds", "0.99", "1.01"], out, capsys, "calibrat")
     _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "height~fat_percent=0"], out, capsys, "height")
+    _fit_fails(["--template", tpl, "--examples", ex, "--calibrate", "stature_cm~fat_percent=0",
+                "--calibrate", "stature_cm~fat_percent=1"], out, capsys, "cannot satisfy")
 
 
 def test_pca_on_sixty_examples_prints_components_and_round_trips(sample_template, female_set):

@@ -435,6 +435,16 @@ def calibrate(
             raise CalibrationError(
                 f"calibration left no weighted variance in the regressors of {con}"
             ) from None
+    # The solve is exact for a consistent system; contradictory constraints (two slopes for the
+    # same pair) come back as a least-squares compromise that meets neither.
+    for con, coef, icpt in zip(cons, after, (p[1] for p in parts)):
+        want = np.array([icpt, *con.coefficients])
+        scale = max(1.0, float(np.abs(want).max()))
+        if not np.all(np.isfinite(coef)) or np.abs(coef - want).max() > 1e-6 * scale:
+            raise CalibrationError(
+                f"calibration cannot satisfy {con}: the weighted fit reaches coefficients "
+                f"{np.round(coef, 6).tolist()} instead of {np.round(want, 6).tolist()} (contradictory constraints?)"
+            )
     n_negative = int(np.sum(w < 0))
     if n_negative:
         warnings.warn(

@@ -145,7 +145,10 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
     by_name = {}
     for p in prims:
         a = p.GetAttribute("usdbody:name")
-        by_name[str(a.Get()) if a and a.HasAuthoredValue() else p.GetName()] = p
+        name = str(a.Get()) if a and a.HasAuthoredValue() else p.GetName()
+        if name in by_name:
+            raise UsdFormatError(f"{where}: bodies {by_name[name].GetPath()} and {p.GetPath()} are both named {name!r}")
+        by_name[name] = p
     if names is not None:
         missing = [n for n in names if n not in by_name]
         if missing:
