@@ -121,6 +121,10 @@ def test_bad_inputs_exit_2_and_write_nothing(tmp_path, capsys):
     lines = obj.read_text().splitlines(keepends=True)
     obj.write_text("".join(lines[: len(lines) // 3]))
     _fails(["import-makehuman", "--source", str(src), "--out", out], out, capsys, "base.obj")
+    # Cut between two face lines: every line parses, but faces are missing.
+    cut = [i for i, ln in enumerate(lines) if ln.startswith("f ")][5000]
+    obj.write_text("".join(lines[:cut]))
+    _fails(["import-makehuman", "--source", str(src), "--out", out], out, capsys, "base.obj", "truncated")
     shutil.copy(MH / "3dobjs/base.obj", obj)
     rig = src / "rigs/standard/rig.game_engine.json"
     rig.write_text(rig.read_text()[:5000])

@@ -130,7 +130,13 @@ def read_obj(path: str | Path, n_body: int = N_BODY_VERTICES, body_group: str = 
         uvs = None
     else:
         raise SourceError(f"{path}: some faces of group {body_group!r} have texture coordinates and some do not")
-    return BaseMesh(points, n_body, counts, np.asarray(v_idx, dtype=np.int32), uvs)
+    indices = np.asarray(v_idx, dtype=np.int32)
+    # A file cut off between face lines parses cleanly; the body vertices it no longer reaches tell.
+    unused = np.setdiff1d(np.arange(n_body), indices)
+    if unused.size:
+        raise SourceError(f"{path}: {unused.size} of the {n_body} {body_group!r} vertices are in no face "
+                          f"(first: vertex {int(unused[0]) + 1}); is the file truncated?")
+    return BaseMesh(points, n_body, counts, indices, uvs)
 
 
 def read_target(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
