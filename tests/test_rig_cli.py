@@ -82,3 +82,26 @@ def test_bad_inputs(capsys, tmp_path, sample_template):
     obj = write_obj(tmp_path / "nan.obj", bad, sample_template.face_vertex_counts, sample_template.face_vertex_indices)
     _fails(capsys, [str(obj), "--template", TEMPLATE, "--sex", "female"], out, "non-finite")
     _fails(capsys, [EXAMPLES, "--template", TEMPLATE], out, "--body")
+
+
+def test_a_plain_mesh_prim_in_other_units_is_rigged(tmp_path, female_set, sample_template):
+    from pxr import Gf, Vt
+
+    # A Z-up, centimetre stage with the body under a translated Xform: nothing usdbody wrote.
+    q = female_set.points[female_set.index("female_002")]
+    stage = Usd.Stage.CreateNew(str(tmp_path / "plain.usda"))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.Xform.Define(stage, "/World").AddTranslateOp().Set(Gf.Vec3d(10, 0, 0))
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Anna")
+    z_up_cm = np.stack([q[:, 0], -q[:, 2], q[:, 1]], axis=1) * 100 - [10, 0, 0]
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(z_up_cm.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(sample_template.face_vertex_counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(sample_template.face_vertex_indices))
+    stage.GetRootLayer().Save()
+    out = tmp_path / "anna.usda"
+    assert main(["rig", str(tmp_path / "plain.usda"), "--prim", "/World/Anna", "--template", TEMPLATE,
+                 "--sex", "female", "--out", str(out)]) == 0
+    r = skel_io.read_template(out)
+    assert np.abs(r.points - q).max() < 1e-5
+    assert main(["validate", str(out)]) == 0

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pxr import Usd
+from pxr import Usd, UsdGeom, UsdSkel
 
 from ..errors import InputError, ParameterError, UsdFormatError
 from ..types import SEXES, Template
@@ -67,6 +67,41 @@ def read_variant(stage: Usd.Stage, root: Usd.Prim, variant: str, variant_set: st
         session.Clear()
 
 
+def _plain_mesh_prim(stage: Usd.Stage, prim_path: str | None):
+    """The Mesh to read as an unrigged body: the one ``prim_path`` names outside any SkelRoot, or,
+    without ``prim_path``, the stage's only Mesh when it has no SkelRoot. None when not such a case."""
+    if prim_path:
+        p = stage.GetPrimAtPath(prim_path)
+        if p and p.IsA(UsdGeom.Mesh) and not UsdSkel.Root.Find(p):
+            return p
+        return None
+    if any(p.IsA(UsdSkel.Root) for p in stage.Traverse()):
+        return None
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    return meshes[0] if len(meshes) == 1 else None
+
+
+def _load_plain_mesh(stage: Usd.Stage, prim: Usd.Prim, template: Template | None, sex, what: str) -> LoadedBody:
+    """A Mesh prim as a body: world-space points (its transforms applied) in metres, Y up."""
+    mesh = UsdGeom.Mesh(prim)
+    pts = mesh.GetPointsAttr().Get()
+    if pts is None:
+        raise UsdFormatError(f"{what}: the mesh has no points")
+    pts = np.asarray(pts, dtype=np.float64)
+    world = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(prim), dtype=np.float64)
+    pts = stage_io.points_to_internal(pts @ world[:3, :3] + world[3, :3], stage_io.stage_to_metres_yup(stage))
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int32)
+    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int32)
+    if template is not None:
+        skel_io.check_topology(template, pts, counts, indices, what)
+    if not np.isfinite(pts).all():
+        raise UsdFormatError(f"{what}: the mesh has non-finite points")
+    attr = prim.GetAttribute("usdbody:sex")
+    recorded = str(attr.Get()) if attr and attr.HasAuthoredValue() else None
+    return LoadedBody(prim.GetName(), _sex(recorded, sex, what), pts, face_vertex_counts=counts,
+                      face_vertex_indices=indices)
+
+
 def bake_geom_bind(t: Template) -> Template:
     """The same skinned body with its points in skeleton space and an identity geomBindTransform.
 
@@ -105,6 +140,14 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
     if examples_io.is_example_set(stage):
         if variant or all_variants:
             raise InputError(f"{path}: a correspondence set has no variants")
+        if prim:
+            if body:
+                raise InputError(f"{path}: give --body or --prim, not both")
+            p = stage.GetPrimAtPath(prim)
+            if not p or p.GetParent() != stage.GetDefaultPrim() or not p.IsA(UsdGeom.Mesh):
+                raise UsdFormatError(f"{path}: {prim} is not a body of this correspondence set")
+            a = p.GetAttribute("usdbody:name")
+            body = str(a.Get()) if a and a.HasAuthoredValue() else p.GetName()
         bodies = examples_io.examples_from_stage(stage, template, [body] if body else None)
         counts, indices = examples_io.topology_from_stage(stage)
         return [LoadedBody(n, _sex(s, sex, f"{path}:{n}"), bodies.points[i], provenance=dict(bodies.provenance[i]),
@@ -113,6 +156,11 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
     if body:
         raise InputError(f"{path}: --body names a body of a correspondence set; this file is a rigged asset "
                          f"(use --prim for a prim path)")
+    plain = _plain_mesh_prim(stage, prim)
+    if plain is not None:
+        if variant or all_variants:
+            raise InputError(f"{path}: {plain.GetPath()} is a plain mesh; it has no body-shape variants")
+        return [_load_plain_mesh(stage, plain, template, sex, f"{path}:{plain.GetPath()}")]
     root = skel_io.find_skel_root(stage, prim)
     names = variant_names(stage, root, variant_set)
     if (variant or all_variants) and not names:
