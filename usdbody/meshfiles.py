@@ -34,6 +34,19 @@ def _canonical(tris: np.ndarray) -> np.ndarray:
     return t[np.lexsort(t.T[::-1])]
 
 
+def _first_difference(faces: np.ndarray, expected: np.ndarray, template) -> str:
+    """Name the first template face whose triangles the file lacks."""
+    have = {tuple(t) for t in np.sort(faces, axis=1).tolist()}
+    tri_face = np.repeat(np.arange(len(template.face_vertex_counts)), np.asarray(template.face_vertex_counts) - 2)
+    for k, tri in enumerate(np.sort(expected, axis=1).tolist()):
+        if tuple(tri) not in have:
+            f = int(tri_face[k])
+            start = int(np.sum(template.face_vertex_counts[:f]))
+            corners = template.face_vertex_indices[start:start + template.face_vertex_counts[f]].tolist()
+            return f"template face {f} (vertices {corners}) is missing"
+    return "the same triangles appear a different number of times"
+
+
 def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.ndarray:
     """Points of an OBJ/PLY body in template order, in metres, Y-up.
 
@@ -54,13 +67,17 @@ def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.nd
     except Exception as exc:
         raise InputError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
     verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        raise TopologyError(f"{path}: has no faces ({len(verts)} vertices read; expected the template's "
+                            f"{template.n_vertices} vertices with faces; is the file truncated?)")
     if len(verts) != template.n_vertices:
         raise TopologyError(f"{path}: has {len(verts)} vertices, expected the template's {template.n_vertices}")
-    faces = np.asarray(mesh.faces, dtype=np.int64)
     expected = fan_triangles(template.face_vertex_counts, template.face_vertex_indices)
     if faces.shape != expected.shape or not np.array_equal(_canonical(faces), _canonical(expected)):
         raise TopologyError(f"{path}: faces differ from the template's ({len(faces)} triangles found, "
-                            f"{len(expected)} expected after triangulating the template)")
+                            f"{len(expected)} expected after triangulating the template; "
+                            f"{_first_difference(faces, expected, template)})")
     if not np.isfinite(verts).all():
         bad = int(np.argmax(~np.isfinite(verts).all(axis=1)))
         raise InputError(f"{path}: vertex {bad} has a non-finite coordinate {verts[bad].tolist()}")

@@ -123,6 +123,20 @@ def _example_prims(stage: Usd.Stage, where: str) -> list:
     return prims
 
 
+def _face_difference(counts, indices, template) -> str:
+    """Where two face lists first differ, in words."""
+    if len(counts) != len(template.face_vertex_counts):
+        return f"{len(counts)} faces, the template has {len(template.face_vertex_counts)}"
+    starts = np.concatenate([[0], np.cumsum(template.face_vertex_counts)])
+    bad = np.flatnonzero(counts != template.face_vertex_counts)
+    if bad.size:
+        return f"face {int(bad[0])} has {int(counts[bad[0]])} corners, the template's has {int(template.face_vertex_counts[bad[0]])}"
+    diff = np.flatnonzero(indices != template.face_vertex_indices)
+    f = int(np.searchsorted(starts, diff[0], side="right") - 1)
+    return (f"face {f} is {indices[starts[f]:starts[f + 1]].tolist()}, the template's is "
+            f"{template.face_vertex_indices[starts[f]:starts[f + 1]].tolist()}")
+
+
 def is_example_set(stage: Usd.Stage) -> bool:
     root = stage.GetDefaultPrim()
     return bool(root) and root.GetAttribute("usdbody:nVertices").IsValid()
@@ -176,7 +190,8 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
                                     f"{template.n_vertices}")
             if not (np.array_equal(counts, template.face_vertex_counts)
                     and np.array_equal(indices, template.face_vertex_indices)):
-                raise TopologyError(f"{where}: body {name!r} has faces that differ from the template's")
+                raise TopologyError(f"{where}: body {name!r} has faces that differ from the template's "
+                                    f"({_face_difference(counts, indices, template)})")
         elif first_topology is None:
             first_topology = (len(pts), counts, indices)
         elif len(pts) != first_topology[0] or not np.array_equal(indices, first_topology[2]):
