@@ -77,6 +77,9 @@ def run(args) -> int:
     progress("writing")
     write_model(model, template, args.template, out)
     print(summary(model, len(bodies), out, time.perf_counter() - t0))
+    if out.suffix.lower() == ".usda":
+        print(f"  note: {out.name} is {out.stat().st_size / 2**20:.0f} MB of text; a .usdc model loads several "
+              f"times faster in `modify`")
     return 0
 
 
