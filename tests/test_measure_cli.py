@@ -92,3 +92,18 @@ def test_geom_bind_transform_is_honoured(capsys, tmp_path, sample_template):
     b = _json(capsys, [str(SAMPLE / "template.usda"), "--sex", "female"])[0]
     for f in MEASUREMENT_FIELDS:
         assert a[f] == pytest.approx(b[f], abs=1e-4), f
+
+
+def test_mesh_file_units_and_axis(capsys, tmp_path, sample_template):
+    # The template as a Z-up OBJ in centimetres.
+    p = sample_template.points
+    z_up_cm = np.stack([p[:, 0], -p[:, 2], p[:, 1]], axis=1) * 100
+    obj = write_obj(tmp_path / "t_cm_z.obj", z_up_cm, sample_template.face_vertex_counts,
+                    sample_template.face_vertex_indices)
+    a = _json(capsys, [str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female",
+                       "--mesh-scale", "0.01", "--mesh-up", "z"])[0]
+    b = _json(capsys, [str(SAMPLE / "template.usda"), "--sex", "female"])[0]
+    for f in MEASUREMENT_FIELDS:
+        assert a[f] == pytest.approx(b[f], abs=1e-4), f
+    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female"]) == 0
+    assert "is the file in metres, Y up?" in capsys.readouterr().err

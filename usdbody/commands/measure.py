@@ -29,6 +29,9 @@ def add_arguments(p):
     v.add_argument("--all-variants", action="store_true", help="measure every variant")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
     p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
+    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+                   help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
@@ -52,7 +55,8 @@ def run(args) -> int:
 
     template = skel_io.read_template(args.template) if args.template else None
     bodies = load_bodies(args.file, body=args.body, prim=args.prim, template=template, sex=args.sex,
-                         variant=args.variant, all_variants=args.all_variants, variant_set=args.variant_set)
+                         variant=args.variant, all_variants=args.all_variants, variant_set=args.variant_set,
+                         mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)
     m = measure_loaded(bodies)
     records = m.as_records()
     for r, b in zip(records, bodies):

@@ -37,6 +37,9 @@ def add_arguments(p):
     p.add_argument("--allow-other-sex", action="store_true",
                    help="modify a body whose sex differs from the model's examples")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex when the file does not record it")
+    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+                   help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--exact", action="store_true",
                    help="iterate until the measured result meets the targets (fat 0.2, hip/waist 0.002, 0.2 cm)")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
@@ -95,7 +98,8 @@ def run(args) -> int:
         raise ParameterError(f"--variant-set {args.variant_set!r} is not a valid USD identifier")
     model, template, template_path = load_model_and_template(args.model, args.template)
     refuse_overwriting_inputs(out, template_path)
-    bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex)
+    bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex,
+                         mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)
     if len(bodies) != 1:
         raise InputError(f"{args.body}: holds {len(bodies)} bodies; pick one with --body NAME")
     loaded = bodies[0]

@@ -21,6 +21,9 @@ def add_arguments(p):
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
     p.add_argument("--template", required=True, metavar="T", help="template asset")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
+    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+                   help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
 
@@ -51,7 +54,8 @@ def run(args) -> int:
     out = check_output_path(args.out)
     refuse_overwriting_inputs(out, args.body, args.template)
     template = skel_io.read_template(args.template)
-    bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex)
+    bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex,
+                         mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)
     if len(bodies) != 1:
         raise InputError(f"{args.body}: holds {len(bodies)} bodies; pick one with --body NAME")
     rigged = rig_loaded(template, bodies[0])

@@ -116,12 +116,12 @@ def bake_geom_bind(t: Template) -> Template:
 
 def load_bodies(path, *, body: str | None = None, prim: str | None = None, template: Template | None = None,
                 sex: str | None = None, variant: str | None = None, all_variants: bool = False,
-                variant_set: str = DEFAULT_VARIANT_SET) -> list:
+                variant_set: str = DEFAULT_VARIANT_SET, mesh_scale: float = 1.0, mesh_up: str = "y") -> list:
     """Every body a command should act on, as LoadedBody records.
 
     path : a template or rigged body, a variant asset (its selected variant, ``variant``, or each
         with ``all_variants``), a correspondence set (all bodies or ``body``), or an OBJ/PLY file
-        in template order (needs ``template``).
+        in template order (needs ``template``; ``mesh_scale`` metres per file unit, ``mesh_up``).
     """
     path = Path(path)
     if path.suffix.lower() in (".obj", ".ply"):
@@ -129,11 +129,11 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
             raise InputError(f"{path}: a mesh file needs --template to check its vertex order and faces")
         from ..meshfiles import read_mesh_points
 
-        pts = read_mesh_points(path, template)
+        pts = read_mesh_points(path, template, scale=mesh_scale, up=mesh_up)
         height = float(np.ptp(pts[:, 1]))
         if not 0.5 <= height <= 2.5:
-            warnings.warn(f"{path}: the body is {height:.3g} units tall along +Y; mesh files are read as metres, "
-                          f"Y up (convert it with `usdbody import-meshes --scale ... --up ...`)")
+            warnings.warn(f"{path}: the body is {height:.3g} m tall; is the file in metres, Y up? "
+                          f"(--mesh-scale sets metres per file unit, --mesh-up the up axis)")
         return [LoadedBody(path.stem, _sex(None, sex, str(path)), pts, face_vertex_counts=template.face_vertex_counts,
                            face_vertex_indices=template.face_vertex_indices)]
     stage = stage_io.open_stage(path)
