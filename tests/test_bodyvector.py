@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,7 @@ import pytest
 from usdbody import bodyvector as bvm
 from usdbody.errors import InputError, TopologyError, UsdFormatError
 from usdbody.skinning import forward_kinematics, skin_pose
-from usdbody.types import BodyVectors, JointRegressor, Rig, Template
+from usdbody.types import JointRegressor, Rig, Template
 
 REPO = Path(__file__).resolve().parents[1]
 

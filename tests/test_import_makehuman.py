@@ -15,7 +15,6 @@ from usdbody.cli import main
 from usdbody.makehuman import MakeHumanSource, default_human_points, evaluate_placements
 from usdbody.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 from usdbody.usdio import skel as skel_io
-from usdbody.usdio import stage as stage_io
 from usdbody.usdio.animation import author_animation, bind_animation, usd_skinned_points
 
 MH = SAMPLE / "makehuman"

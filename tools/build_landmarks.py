@@ -92,7 +92,6 @@ def main(root: str, out: str) -> None:
     iliac = lateral_pair(joint["spine_01"][1], torso)
     lowest_rib = lateral_pair(joint["spine_03"][1], torso)
     navel_y = pts[NAVEL, 1].mean()
-    crotch_y = pts[CROTCH, 1].mean()
     torso_c = np.array([0.0, 0.0, 0.0])
     waist_band = band(pts, torso, torso_c + up * (navel_y + 0.06), up)
     navel_band = band(pts, torso, torso_c + up * navel_y, up)

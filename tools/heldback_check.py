@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from usdbody.bodyvector import joint_positions
 from usdbody.cli import main
 from usdbody.makehuman import MakeHumanSource
 from usdbody.makehuman_population import body_from_provenance, sample_population
@@ -82,7 +81,7 @@ def run_config(label, extra, n, exact) -> dict:
            "explained": 1 - r[:, 1].mean() / r[:, 0].mean(), "n": n}
     print(f"{label}: held-back pairs: {n} women (seed {SEED}), weight slider 0.1-0.3 -> 0.7-0.9"
           f"{', --exact' if exact else ''}")
-    print(f"  RMS vertex error to the true heavier body, mean over pairs:")
+    print("  RMS vertex error to the true heavier body, mean over pairs:")
     print(f"    unchanged                {out['unchanged_mm']:6.2f} mm")
     print(f"    modifier                 {out['modifier_mm']:6.2f} mm   ({100 * out['explained']:.0f} % of the change explained)")
     print(f"    average body E(x_trg)    {out['average_mm']:6.2f} mm")

@@ -10,8 +10,8 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from .anthropometry import MEASUREMENT_FIELDS, Landmarks, load_landmarks, measure
-from .bodyvector import decompose, joint_positions, reconstruct, skeleton_points
-from .calibration import CalibrationConstraint, CalibrationResult, calibrate, parse_constraints
+from .bodyvector import decompose, joint_positions, reconstruct
+from .calibration import CalibrationResult, calibrate, parse_constraints
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune

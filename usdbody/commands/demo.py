@@ -42,8 +42,6 @@ def run(args) -> int:
     import time
     from pathlib import Path
 
-    import numpy as np
-
     from ..cli import main
     from ..errors import ComputationError, OutputError
     from ..usdio.model import read_model

@@ -43,8 +43,6 @@ def run(args) -> int:
     import sys
     import time
 
-    import numpy as np
-
     from ..errors import ParameterError
     from ..model import BodyShapeModel
     from ..regression import DEFAULT_PARAMETERS

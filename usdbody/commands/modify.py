@@ -78,8 +78,6 @@ def run(args) -> int:
     import os
     import time
 
-    import numpy as np
-
     from ..errors import InputError, ParameterError
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies

@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Sdf, Usd, UsdSkel, Vt
 
 from ..errors import UsdFormatError
 from ..model import BodyShapeModel
