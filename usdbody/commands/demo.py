@@ -43,17 +43,12 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..cli import main
-    from ..errors import ComputationError, OutputError
+    from ..errors import ComputationError
     from ..usdio.model import read_model
+    from .report import output_folder
 
     samples = _sample_dir(args.samples)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+    out = output_folder(args.out)
     t0 = time.perf_counter()
     log = io.StringIO()
     steps = []
