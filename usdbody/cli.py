@@ -30,6 +30,9 @@ COMMANDS = (
     "animate",
     "export_variant",
     "preview",
+    "export_mesh",
+    "samples",
+    "plugin_path",
     "demo",
 )
 
@@ -65,6 +68,15 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"usdbody: warning: {message}", file=sys.stderr)
 
 
+def _silence_stdout():
+    """Point stdout at /dev/null so the interpreter's final flush cannot raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests, the demo)
+        pass
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     try:
@@ -84,7 +96,13 @@ def main(argv=None) -> int:
 
     try:
         with threadpool_limits(limits=1):
-            return int(args._run(args) or 0)
+            rc = int(args._run(args) or 0)
+        sys.stdout.flush()  # here, not at exit, so a closed pipe is caught below
+        return rc
+    except BrokenPipeError:
+        # The reader went away (`usdbody measure ... | head`): stop quietly, as Unix tools do.
+        _silence_stdout()
+        return 141
     except InputError as exc:
         print(f"usdbody {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -23,8 +23,11 @@ examples:
 
 
 def add_arguments(p):
-    p.add_argument("asset", metavar="ASSET", help="rigged or variant asset (.usda/.usdc/.usd)")
-    p.add_argument("--animation", required=True, metavar="SRC", help="USD file with a SkelAnimation, or a .bvh file")
+    from ..samples import input_path
+
+    p.add_argument("asset", metavar="ASSET", type=input_path, help="rigged or variant asset (.usda/.usdc/.usd)")
+    p.add_argument("--animation", required=True, metavar="SRC", type=input_path,
+                   help="USD file with a SkelAnimation, a .bvh file, or a sample motion: walk, tpose")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc (a new file)")
     p.add_argument("--name", metavar="NAME", help="SkelAnimation prim name (default: from SRC's file name)")
     p.add_argument("--prim", metavar="PATH", help="the asset's SkelRoot, when it has several")

@@ -17,7 +17,7 @@ N_BODIES = 2
 
 def add_arguments(p):
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; files in it are replaced)")
-    p.add_argument("--samples", metavar="DIR", help="sample assets folder (default: the repository's sample_assets)")
+    p.add_argument("--samples", metavar="DIR", help="sample assets folder (default: the bundled samples; see `usdbody samples`)")
 
 
 def _sample_dir(arg):
@@ -25,10 +25,11 @@ def _sample_dir(arg):
 
     from ..errors import InputError
 
-    if arg:
-        d = Path(arg)
-    else:
-        d = Path(__file__).resolve().parents[2] / "sample_assets"
+    if not arg:
+        from ..samples import sample_dir
+
+        return sample_dir()
+    d = Path(arg)
     if not (d / "template.usda").is_file() or not (d / "examples_female.usdc").is_file():
         raise InputError(f"{d}: not a sample assets folder (expected template.usda and examples_female.usdc); "
                          f"pass --samples DIR")

@@ -15,7 +15,9 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("file", metavar="FILE", help="variant asset (.usda/.usdc/.usd)")
+    from ..samples import input_path
+
+    p.add_argument("file", metavar="FILE", type=input_path, help="variant asset (.usda/.usdc/.usd)")
     p.add_argument("--variant", required=True, metavar="NAME", help="the variant to export")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set (default bodyShape)")
     p.add_argument("--out", required=True, metavar="FLAT", help="output .usda/.usdc")

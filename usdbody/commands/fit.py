@@ -24,8 +24,12 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
-    p.add_argument("--examples", required=True, metavar="E", help="correspondence set")
+    from ..samples import input_path
+
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
+    p.add_argument("--examples", required=True, metavar="E", type=input_path,
+                   help="correspondence set (or a sample name: examples_female, examples_male)")
     p.add_argument("--params", nargs="+", metavar="NAME", default=None,
                    help="regression parameters (default: fat_percent hip_waist_ratio stature_cm)")
     p.add_argument("--calibrate", action="append", nargs="?", const="stature_cm~fat_percent=0", metavar="SPEC",

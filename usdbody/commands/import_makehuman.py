@@ -12,12 +12,19 @@ mesh_metadata/, rigs/standard/, targets/macrodetails/): the `body` group of the 
 as MakeHuman's default human (metres, Y up), every bone of the rig as a joint (bind transforms as
 Blender builds bone matrices), skin weights pruned to --max-influences and renormalised.
 
-example:
-  usdbody import-makehuman --source sample_assets/makehuman --out template.usda"""
+--source defaults to the MakeHuman subset bundled with usdbody (`usdbody samples makehuman`
+prints where it is); point it at a full MakeHuman/MPFB2 asset folder for other rigs or targets.
+
+examples:
+  usdbody import-makehuman --out template.usda
+  usdbody import-makehuman --source path/to/makehuman --rig default --out template_default.usda"""
 
 
 def add_arguments(p):
-    p.add_argument("--source", required=True, metavar="DIR", help="MakeHuman asset folder (as ../shared/makehuman)")
+    from ..samples import input_path
+
+    p.add_argument("--source", default="makehuman", type=input_path, metavar="DIR",
+                   help="MakeHuman asset folder (default: the bundled CC0 subset, sample name makehuman)")
     p.add_argument("--rig", default="game_engine", help="rig name: rigs/standard/rig.<name>.json (default: game_engine)")
     p.add_argument("--max-influences", type=int, default=4, metavar="N", help="joint influences per vertex (default 4)")
     p.add_argument("--no-regressor", action="store_true",

@@ -13,8 +13,11 @@ example:
 
 
 def add_arguments(p):
+    from ..samples import input_path
+
     p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
     p.add_argument("--sex", choices=("female", "male"), default="female", help="sex of every body (default female)")
     p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")

@@ -19,7 +19,9 @@ examples:
 
 
 def add_arguments(p):
-    p.add_argument("file", help="USD, OBJ or PLY file")
+    from ..samples import input_path
+
+    p.add_argument("file", type=input_path, help="USD, OBJ or PLY file, or a sample name")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to measure")
@@ -28,7 +30,7 @@ def add_arguments(p):
     v.add_argument("--variant", metavar="NAME", help="measure this variant of the bodyShape variant set")
     v.add_argument("--all-variants", action="store_true", help="measure every variant")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
-    p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset (needed for OBJ/PLY; checks topology)")
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")

@@ -25,8 +25,10 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
-    p.add_argument("body", metavar="BODY", help="rigged asset, correspondence set, OBJ or PLY")
+    from ..samples import input_path
+
+    p.add_argument("model", metavar="MODEL", type=input_path, help="model asset from `usdbody fit`")
+    p.add_argument("body", metavar="BODY", type=input_path, help="rigged asset, correspondence set, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
@@ -44,7 +46,7 @@ def add_arguments(p):
                    help="iterate until the measured result meets the targets (fat 0.2, hip/waist 0.002, 0.2 cm)")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept targets beyond 3 sample SDs")
-    p.add_argument("--template", metavar="T", help="template asset (default: the one the model references)")
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
 

@@ -13,19 +13,23 @@ and weight sliders (default -0.6: tall-slim and short-heavy bodies overrepresent
 paper's sample; 0 for none). Each body stores its generator parameters and the reference joint
 positions that the template rig's placement rules give on the full MakeHuman mesh.
 
+--source defaults to the MakeHuman subset bundled with usdbody (`usdbody samples makehuman`).
+
 example:
-  usdbody population --source ../shared/makehuman --count 60 --sex female --seed 1001 \\
-      --out examples_female.usdc"""
+  usdbody population --count 60 --sex female --seed 1001 --template template --out examples_female.usdc"""
 
 
 def add_arguments(p):
-    p.add_argument("--source", required=True, metavar="DIR", help="MakeHuman asset folder with targets/")
+    from ..samples import input_path
+
+    p.add_argument("--source", default="makehuman", type=input_path, metavar="DIR",
+                   help="MakeHuman asset folder with targets/ (default: the bundled subset, sample name makehuman)")
     p.add_argument("--count", required=True, type=int, metavar="N", help="number of bodies")
     p.add_argument("--sex", required=True, choices=("female", "male"))
     p.add_argument("--seed", required=True, type=int, metavar="S", help="random seed (same seed, same bytes)")
     p.add_argument("--skew", type=float, default=-0.6, metavar="R",
                    help="correlation of height and weight sliders, in (-1, 1) (default -0.6)")
-    p.add_argument("--template", metavar="T", help="template asset whose topology and rig the set uses "
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset whose topology and rig the set uses "
                                                    "(default: built from --source with the game_engine rig)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 

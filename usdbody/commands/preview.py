@@ -27,7 +27,9 @@ SHORT_LABELS = {"fat_percent": ("fat", "%", 1), "hip_waist_ratio": ("hwr", "", 2
 
 
 def add_arguments(p):
-    p.add_argument("file", metavar="FILE", help="rigged asset, variant asset or correspondence set (USD)")
+    from ..samples import input_path
+
+    p.add_argument("file", metavar="FILE", type=input_path, help="rigged asset, variant asset or correspondence set (USD)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to draw")

@@ -26,7 +26,9 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("model", metavar="MODEL", help="model asset (.usda/.usdc) from `usdbody fit`")
+    from ..samples import input_path
+
+    p.add_argument("model", metavar="MODEL", type=input_path, help="model asset (.usda/.usdc) from `usdbody fit`")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     p.add_argument("--no-plots", action="store_true", help="write only the Markdown and CSV files")
 

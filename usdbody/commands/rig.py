@@ -15,11 +15,14 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("body", metavar="BODY", help="correspondence set, USD asset, OBJ or PLY")
+    from ..samples import input_path
+
+    p.add_argument("body", metavar="BODY", type=input_path, help="correspondence set, USD asset, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")

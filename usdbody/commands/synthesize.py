@@ -14,11 +14,13 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
+    from ..samples import input_path
+
+    p.add_argument("model", metavar="MODEL", type=input_path, help="model asset from `usdbody fit`")
     p.add_argument("--set", nargs="+", required=True, metavar="param=value", help="parameter values")
     p.add_argument("--name", default="Synthesized", help="SkelRoot name (default Synthesized)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept values beyond 3 sample SDs")
-    p.add_argument("--template", metavar="T", help="template asset (default: the one the model references)")
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
 

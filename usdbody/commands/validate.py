@@ -17,7 +17,9 @@ example:
 
 
 def add_arguments(p):
-    p.add_argument("file", nargs="?", help="USD file (.usda, .usdc, .usd)")
+    from ..samples import input_path
+
+    p.add_argument("file", nargs="?", type=input_path, help="USD file (.usda, .usdc, .usd)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
 
