@@ -74,3 +74,34 @@ def usd_skinned_points(stage: Usd.Stage, mesh_path, time=Usd.TimeCode.Default())
     if not q.ComputeSkinnedPoints(xforms, points, time):
         raise UsdFormatError(f"{mesh_path}: UsdSkel could not skin the mesh at time {time}")
     return np.array(points, dtype=np.float64)
+
+
+def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float) -> np.ndarray:
+    """The SkelRoot's skinned mesh posed at ``time`` by its bound SkelAnimation, as UsdSkel skins it.
+
+    Returns (n_vertices, 3) float64 in metres, Y up (the stage's metersPerUnit and upAxis applied).
+    Raises UsdFormatError when the root has no skinned mesh or no joint animation to pose it.
+    """
+    import warnings
+
+    from . import stage as stage_io
+
+    where = stage.GetRootLayer().identifier
+    cache = UsdSkel.Cache()  # fresh: a cache keeps stale data across variant switches
+    cache.Populate(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
+    bindings = [b for b in cache.ComputeSkelBindings(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
+                if b.GetSkinningTargets()]
+    if not bindings:
+        raise UsdFormatError(f"{where}: {root.GetPath()} has no skinned mesh for UsdSkel to pose")
+    query = cache.GetSkelQuery(bindings[0].GetSkeleton())
+    anim = query.GetAnimQuery()
+    if not anim or not len(anim.GetJointOrder()):
+        raise UsdFormatError(f"{where}: {bindings[0].GetSkeleton().GetPath()} has no joint animation; "
+                             f"--posed needs a SkelAnimation with joint channels (bind one with `usdbody animate`)")
+    samples = list(anim.GetJointTransformTimeSamples())
+    if samples and not samples[0] <= time <= samples[-1]:
+        warnings.warn(f"{where}: frame {time:g} is outside the animation's time samples "
+                      f"[{samples[0]:g}, {samples[-1]:g}]; USD holds the nearest sample")
+    mesh_path = bindings[0].GetSkinningTargets()[0].GetPrim().GetPath()
+    points = usd_skinned_points(stage, mesh_path, Usd.TimeCode(time))
+    return stage_io.points_to_internal(points, stage_io.stage_to_metres_yup(stage))
