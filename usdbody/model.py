@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
@@ -13,20 +12,17 @@ from .anthropometry import MEASUREMENT_FIELDS, Landmarks, load_landmarks, measur
 from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
+from .guards import REFUSE_SDS, ExtrapolationWarning, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
 from .types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
-EXTRAPOLATION_SDS = 3.0
+EXTRAPOLATION_SDS = REFUSE_SDS
 
 
 def unit_of(name: str) -> str:
     return "cm" if name.endswith("_cm") else UNITS.get(name, "")
-
-
-class ExtrapolationWarning(UserWarning):
-    """A target outside the model's sample range."""
 
 
 @dataclass(frozen=True)
@@ -129,6 +125,7 @@ class BodyShapeModel:
             self.weights_ = np.ones(n)
         say("regressing")
         x = np.stack([self.measurements_[p] for p in self.parameters], axis=1)
+        self.fit_notes_ = check_identifiable(x, self.weights_, self.parameters)
         fit = fit_wls(x, self.coefficients_, self.weights_, self.parameters, self.pca_.coefficient_names_)
         self.regression_ = prune(fit, self.prune_alpha) if self.prune_alpha is not None else fit
         self.parameters_ = tuple(self._info(p, x[:, i]) for i, p in enumerate(self.parameters))
@@ -178,21 +175,8 @@ class BodyShapeModel:
         return out
 
     def check_range(self, x: np.ndarray, allow_extrapolation: bool = False, what: str = "target") -> list:
-        """Warn for values outside the sample range; refuse beyond 3 sample SDs unless allowed."""
-        notes = []
-        for v, info in zip(x, self.parameters_):
-            if info.minimum <= v <= info.maximum:
-                continue
-            with np.errstate(over="ignore", invalid="ignore"):
-                sds = float(abs(v - info.mean) / info.std) if info.std > 0 else np.inf
-            msg = (f"{what} {info.name}={v:g} is outside the sample range [{info.minimum:.4g}, {info.maximum:.4g}] "
-                   f"({sds:.3g} SD from the mean {info.mean:.4g})")
-            if sds > EXTRAPOLATION_SDS and not allow_extrapolation:
-                raise ParameterError(f"{msg}; beyond {EXTRAPOLATION_SDS:g} SD the linear model is not trusted "
-                                     f"(--allow-extrapolation to force)")
-            warnings.warn(msg, ExtrapolationWarning)
-            notes.append(msg)
-        return notes
+        """Warn beyond 2 weighted SDs or outside the sample range; refuse beyond 3 SDs unless allowed."""
+        return check_targets(x, self.parameters_, allow_extrapolation, what)
 
     def encode(self, template: Template, points) -> tuple:
         """Body -> (coefficients (K,), residual {group: (f,)}); the identity the modifier keeps."""

@@ -19,6 +19,33 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def plural(n: int, noun: str, plural_form: str | None = None) -> str:
+    """``"1 body"``, ``"2 bodies"``, ``"0 warnings"``: a count with its noun in the right number."""
+    if n == 1:
+        return f"1 {noun}"
+    if plural_form is None:
+        plural_form = noun[:-1] + "ies" if noun.endswith("y") and noun[-2:-1] not in "aeiou" else noun + "s"
+    return f"{n} {plural_form}"
+
+
+UNIT_SYMBOLS = {"percent": "%", "cm": "cm", "ratio": "ratio"}
+ZERO_SLOPE = 1e-9  # below this a calibrated slope is rounding noise of an exact zero
+
+
+def slope_unit(response: str, regressor: str) -> str:
+    """``"cm/%"``: the unit of the slope of ``response`` on ``regressor`` (parameter names)."""
+    from .model import unit_of
+
+    return f"{UNIT_SYMBOLS.get(unit_of(response), '1')}/{UNIT_SYMBOLS.get(unit_of(regressor), '1')}"
+
+
+def format_slope(value: float, response: str, regressor: str, digits: int = 4) -> str:
+    """A slope with its unit, ``"-0.4117 cm/%"``; near-zero values (|v| < 1e-9) as ``"0 cm/%"``."""
+    v = float(value)
+    text = "0" if abs(v) < ZERO_SLOPE else f"{v:+.{digits}g}"
+    return f"{text} {slope_unit(response, regressor)}"
+
+
 def format_table(records, columns) -> str:
     """A fixed-width text table of dict records; column headers shortened, numbers right-aligned."""
     columns = [c for c in columns if any(r.get(c) not in (None, "") for r in records)]
@@ -187,8 +214,10 @@ def model_summary_markdown(model, model_label: str) -> list:
         for con, a, before, after in zip(cal.constraints, cal.intercepts, cal.coefficients_before,
                                          cal.coefficients_after):
             for j, name in enumerate(con.regressors):
-                rows.append([f"`{con}`", f"`{con.response}` on `{name}`", _g(con.coefficients[j]),
-                             _g(before[j + 1], 6), _g(after[j + 1], 3), _g(a, 6)])
+                rows.append([f"`{con}`", f"`{con.response}` on `{name}`",
+                             format_slope(con.coefficients[j], con.response, name),
+                             format_slope(before[j + 1], con.response, name, 6),
+                             format_slope(after[j + 1], con.response, name, 3), _g(a, 6)])
         lines.append(markdown_table(["constraint", "regression", "target slope", "slope before (uniform)",
                                      "slope after (calibrated)", "intercept"], rows,
                                     [False, False, True, True, True, True]))

@@ -41,6 +41,9 @@ def add_arguments(p):
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def run(args) -> int:
@@ -78,18 +81,60 @@ def run(args) -> int:
     model.fit(template, bodies, progress=progress)
     progress("writing")
     write_model(model, template, args.template, out)
-    print(summary(model, len(bodies), out, time.perf_counter() - t0))
+    seconds = time.perf_counter() - t0
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("fit", **summary_record(model, len(bodies), out, seconds))
+        return 0
+    print(summary(model, len(bodies), out, seconds))
     if out.suffix.lower() == ".usda":
         print(f"  note: {out.name} is {out.stat().st_size / 2**20:.0f} MB of text; a .usdc model loads several "
               f"times faster in `modify`")
     return 0
 
 
+def summary_record(model, n, out, seconds) -> dict:
+    """The --json document's fields (schema usdbody.fit/1, see the README)."""
+    import numpy as np
+
+    from ..guards import MIN_RESIDUAL_DOF, residual_dof
+
+    pca, c, r = model.pca_, model.calibration_, model.regression_
+    return {
+        "out": str(out), "bodies": n, "sexes": sorted(set(model.sexes_)), "seconds": round(seconds, 2),
+        "components": [{"group": g.name, "components": int(pca.n_components_[g.name]),
+                        "explained_variance": float(np.sum(pca.explained_variance_ratio_[g.name]))}
+                       for g in pca.groups_],
+        "calibration": None if c is None else {
+            "bounds": list(c.bounds) if c.bounds else None, "weights_min": float(c.weights.min()),
+            "weights_max": float(c.weights.max()), "negative_weights": int(c.n_negative),
+            "constraints": [{"constraint": str(con), "response": con.response, "regressor": con.regressors[0],
+                             "slope_before": float(b[1]), "slope_after": float(a[1]),
+                             "unit": _slope_unit(con.response, con.regressors[0])}
+                            for con, b, a in zip(c.constraints, c.coefficients_before, c.coefficients_after)]},
+        "parameters": [{"name": p.name, "unit": p.unit, "minimum": p.minimum, "maximum": p.maximum,
+                        "mean": p.mean, "std": p.std} for p in model.parameters_],
+        "regression": {"responses": int(r.n_responses), "residual_dof": residual_dof(n, len(model.parameters_)),
+                       "min_residual_dof": MIN_RESIDUAL_DOF, "r2_median": float(np.median(r.r2)),
+                       "significant_f": int(np.sum(r.f_p_value < 0.05))},
+        "warnings": list(getattr(model, "fit_notes_", [])),
+    }
+
+
+def _slope_unit(response, regressor):
+    from ..report import slope_unit
+
+    return slope_unit(response, regressor)
+
+
 def summary(model, n, out, seconds) -> str:
     import numpy as np
 
+    from ..report import format_slope, plural
+
     pca = model.pca_
-    lines = [f"{out}: model of {n} bodies ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",
+    lines = [f"{out}: model of {plural(n, 'body')} ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",
              "  components per group (explained variance):"]
     for g in pca.groups_:
         lines.append(f"    {g.name:<15} {pca.n_components_[g.name]:3d}  "
@@ -97,7 +142,8 @@ def summary(model, n, out, seconds) -> str:
     c = model.calibration_
     if c is not None:
         for con, b, a in zip(c.constraints, c.coefficients_before, c.coefficients_after):
-            lines.append(f"  calibration {con}: slope {b[1]:+.4g} -> {a[1]:+.3g} "
+            r, x = con.response, con.regressors[0]
+            lines.append(f"  calibration {con}: slope {format_slope(b[1], r, x)} -> {format_slope(a[1], r, x, 3)} "
                          f"(weights {c.weights.min():.3f}..{c.weights.max():.3f}, {c.n_negative} negative)")
     else:
         lines.append("  no calibration (uniform weights)")
@@ -105,6 +151,7 @@ def summary(model, n, out, seconds) -> str:
     for p in model.parameters_:
         lines.append(f"    {p.name:<16} {p.minimum:8.3f} .. {p.maximum:8.3f}  mean {p.mean:8.3f} +- {p.std:.3f} {p.unit}")
     r2 = model.regression_.r2
-    lines.append(f"  regression: {len(r2)} coefficients, R^2 median {np.median(r2):.3f}, "
-                 f"{int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
+    dof = n - len(model.parameters_) - 1
+    lines.append(f"  regression: {plural(len(r2), 'coefficient')}, {plural(dof, 'residual degree')} of freedom, "
+                 f"R^2 median {np.median(r2):.3f}, {int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
     return "\n".join(lines)

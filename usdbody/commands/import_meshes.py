@@ -55,5 +55,7 @@ def run(args) -> int:
         prov.append({"source_file": str(Path(f).resolve().name)})
     bodies = BodySet(names=names, sexes=[args.sex] * len(names), points=np.stack(points), provenance=prov)
     examples_io.write_examples(template, bodies, out)
-    print(f"{out}: {len(names)} bodies imported")
+    from ..report import plural
+
+    print(f"{out}: {plural(len(names), 'body')} imported")
     return 0

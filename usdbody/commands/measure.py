@@ -34,7 +34,9 @@ def add_arguments(p):
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def measure_loaded(bodies):
@@ -49,8 +51,6 @@ def measure_loaded(bodies):
 
 
 def run(args) -> int:
-    import json
-
     from ..anthropometry import MEASUREMENT_FIELDS
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
@@ -65,7 +65,9 @@ def run(args) -> int:
         r["variant"] = b.variant
     if args.json:
         keys = ("name", "sex", "variant") + MEASUREMENT_FIELDS
-        print(json.dumps({"bodies": [{k: r[k] for k in keys} for r in records]}, indent=2))
+        from ..jsonout import print_json
+
+        print_json("measure", bodies=[{k: r[k] for k in keys} for r in records])
         return 0
     from ..report import format_table
 

@@ -48,6 +48,9 @@ def add_arguments(p):
     p.add_argument("--allow-extrapolation", action="store_true", help="accept targets beyond 3 sample SDs")
     p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def load_model_and_template(model_path, template_path=None):
@@ -81,6 +84,7 @@ def run(args) -> int:
     import time
 
     from ..errors import InputError, ParameterError
+    from ..guards import target_sds, warn_missed
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
     from ..atomic import refuse_overwriting_inputs
@@ -112,9 +116,10 @@ def run(args) -> int:
     params = model.parameter_names
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]
-    results = []
+    results, missed = [], {}
     for (n, _), x in zip(specs, targets):
         r = modifier.variant(n, x, exact=args.exact)
+        missed[n] = warn_missed(f"variant {n}", params, r.target, r.measured, model.parameters_)
         results.append(r)
         variants.append(ShapeVariant(n, r.shape, params, tuple(r.target), tuple(modifier.source), tuple(r.measured),
                                      extra={"requested": [float(v) for v in r.requested], "iterations": r.iterations}))
@@ -123,11 +128,41 @@ def run(args) -> int:
     info = {**dict(rigged.info), "model": model_rel, "source_body": loaded.name}
     write_variant_asset(out, rigged, variants, default="original", variant_set=args.variant_set,
                         blend_shapes=blend, model_asset=model_rel, info=info)
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("modify", out=str(out), name=rigged.name, sex=loaded.sex, source_body=loaded.name,
+                   variant_set=args.variant_set, default_variant="original", exact=bool(args.exact),
+                   parameters=[{"name": p.name, "unit": p.unit, "mean": p.mean, "std": p.std,
+                                "minimum": p.minimum, "maximum": p.maximum} for p in model.parameters_],
+                   source=dict(zip(params, modifier.source)),
+                   variants=[{"name": r.name, "target": dict(zip(params, r.target)),
+                              "measured": dict(zip(params, r.measured)),
+                              "requested": dict(zip(params, r.requested)),
+                              "target_sd": dict(zip(params, target_sds(r.target, model.parameters_))),
+                              "iterations": r.iterations, "warnings": missed[r.name]} for r in results],
+                   blend_shapes=sorted(blend), seconds=round(time.perf_counter() - t0, 2))
+        return 0
     print(f"{out}: {rigged.name}, {len(variants)} variants in {args.variant_set!r} ({time.perf_counter() - t0:.2f} s)")
-    print("  " + "  ".join(f"{p:>16}" for p in params) + "   variant")
-    print("  " + "  ".join(f"{v:16.3f}" for v in modifier.source) + "   original (source)")
-    for r in results:
-        cells = "  ".join(f"{m:8.3f} ({t:6.2f})" for m, t in zip(r.measured, r.target))
-        print(f"  {cells}   {r.name}" + (f"  [{r.iterations} iteration{'' if r.iterations == 1 else 's'}]" if args.exact else ""))
+    print(variant_table(model.parameters_, modifier.source, results, args.exact))
     print("  measured (target); blend shapes per_unit_<param> hold the rest-shape change per unit")
     return 0
+
+
+DIGITS = {"percent": 2, "ratio": 3, "cm": 1}
+
+
+def variant_table(parameters, source, results, exact) -> str:
+    """The measured (target) table of a modify run: one precision per unit, units in the header."""
+    digits = [DIGITS.get(p.unit, 3) for p in parameters]
+    cells = [[f"{v:.{d}f}" for v, d in zip(source, digits)]]
+    for r in results:
+        cells.append([f"{m:.{d}f} ({t:.{d}f})" for m, t, d in zip(r.measured, r.target, digits)])
+    heads = [p.name + (" (%)" if p.unit == "percent" else "") for p in parameters]
+    widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
+    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)) + "   variant"]
+    labels = ["original (source)"] + [r.name + (f"  [{r.iterations} iteration{'' if r.iterations == 1 else 's'}]"
+                                               if exact else "") for r in results]
+    for row, label in zip(cells, labels):
+        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)) + "   " + label)
+    return "\n".join(lines)

@@ -54,6 +54,8 @@ def run(args) -> int:
     bodies = sample_population(source, args.count, args.sex, args.seed, skew=args.skew, template=template)
     examples_io.write_examples(template, bodies, out)
     stature = (bodies.points[..., 1].max(axis=1) - bodies.points[..., 1].min(axis=1)) * 100
-    print(f"{out}: {len(bodies)} {args.sex} bodies, seed {args.seed}, skew {args.skew:+.2f}; "
+    from ..report import plural
+
+    print(f"{out}: {plural(len(bodies), args.sex + ' body')}, seed {args.seed}, skew {args.skew:+.2f}; "
           f"stature {stature.min():.1f}-{stature.max():.1f} cm ({time.perf_counter() - t0:.1f} s)")
     return 0

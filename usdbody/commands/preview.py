@@ -225,6 +225,8 @@ def run(args) -> int:
     views = ("front", "side") if args.view == "both" else (args.view,)
     image = render_views(bodies, counts, indices, views=views, pixels_per_metre=args.pixels_per_metre)
     write_png(out, image)
-    print(f"{out}: {len(bodies)} bodies x {len(views)} views, {image.shape[1]} x {image.shape[0]} px "
+    from ..report import plural
+
+    print(f"{out}: {plural(len(bodies), 'body')} x {plural(len(views), 'view')}, {image.shape[1]} x {image.shape[0]} px "
           f"({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -55,14 +55,14 @@ def output_folder(path):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..report import group_skipped, write_model_report
+    from ..report import group_skipped, plural, write_model_report
     from ..usdio.model import read_model
 
     model, _, _ = read_model(args.model)  # before creating DIR: a bad MODEL leaves nothing behind
     out = output_folder(args.out)
     result = write_model_report(model, out, Path(args.model).name, plots=not args.no_plots)
-    print(f"{out}: report of {args.model} ({len(model.body_names_)} bodies, "
-          f"{model.regression_.n_responses} components)")
+    print(f"{out}: report of {args.model} ({plural(len(model.body_names_), 'body')}, "
+          f"{plural(model.regression_.n_responses, 'component')})")
     for name in result["files"]:
         print(f"  wrote {out / name}")
     for reason, names in group_skipped(result["skipped"]):

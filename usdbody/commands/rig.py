@@ -28,6 +28,9 @@ def add_arguments(p):
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def rig_loaded(template, loaded, name=None):
@@ -65,6 +68,14 @@ def run(args) -> int:
     err = np.abs(skin_pose(rigged, rigged.rig.rest_transforms) - bodies[0].points).max()
     skel_io.write_template(rigged, out)
     moved = np.linalg.norm(rigged.rig.bind_positions - template.rig.bind_positions, axis=1)
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("rig", out=str(out), name=rigged.name, sex=bodies[0].sex, source_body=bodies[0].name,
+                   joints=rigged.n_joints, vertices=rigged.n_vertices, joints_by=rigged.info["joints"],
+                   joint_moved_mean_m=float(moved.mean()), joint_moved_max_m=float(moved.max()),
+                   rest_skinning_error_m=float(err))
+        return 0
     print(f"{out}: {rigged.name} rigged ({rigged.n_joints} joints, joints by {rigged.info['joints']}); "
           f"joints moved {moved.mean() * 1000:.1f} mm on average from the template's; "
           f"rest-pose skinning error {err:.1e} m")

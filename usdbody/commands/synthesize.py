@@ -22,6 +22,9 @@ def add_arguments(p):
     p.add_argument("--allow-extrapolation", action="store_true", help="accept values beyond 3 sample SDs")
     p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def run(args) -> int:
@@ -33,7 +36,8 @@ def run(args) -> int:
     from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..errors import ParameterError
-    from .modify import load_model_and_template
+    from ..guards import warn_missed
+    from .modify import load_model_and_template, DIGITS
 
     out = check_output_path(args.out)
     refuse_overwriting_inputs(out, args.model, args.template)
@@ -54,9 +58,20 @@ def run(args) -> int:
     body = rebind(template, shape.points, shape.joints, name=args.name)
     sex = sexes[0] if len(sexes) == 1 else "female"
     measured = measure_params(model, template, shape.points, sex)
+    missed = warn_missed(args.name, model.parameter_names, x, measured, model.parameters_,
+                         hint="the average body E(x) meets its parameters only approximately")
     body = body.replace(info={"sex": sex, "synthesized": {p: float(v) for p, v in zip(model.parameter_names, x)},
                               "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)}})
     skel_io.write_template(body, out)
-    cells = ", ".join(f"{p}={v:.3f} (asked {t:.3f})" for p, v, t in zip(model.parameter_names, measured, x))
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("synthesize", out=str(out), name=args.name, sex=sex,
+                   parameters=[{"name": p, "unit": info.unit, "asked": float(t), "measured": float(v)}
+                               for p, info, v, t in zip(model.parameter_names, model.parameters_, measured, x)],
+                   warnings=missed)
+        return 0
+    cells = ", ".join(f"{p.name}={v:.{DIGITS.get(p.unit, 3)}f} (asked {t:.{DIGITS.get(p.unit, 3)}f})"
+                      for p, v, t in zip(model.parameters_, measured, x))
     print(f"{out}: average {sex} body: {cells}")
     return 0

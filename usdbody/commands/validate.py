@@ -22,12 +22,20 @@ def add_arguments(p):
     p.add_argument("file", nargs="?", type=input_path, help="USD file (.usda, .usdc, .usd)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def run(args) -> int:
     from ..usdio.validate import RULES, validate_file
 
     if args.rules:
+        if args.json:
+            from ..jsonout import print_json
+
+            print_json("validate.rules", rules=[{"name": r.name, "description": r.description} for r in RULES])
+            return 0
         for r in RULES:
             print(f"{r.name}: {r.description}")
         return 0
@@ -35,10 +43,21 @@ def run(args) -> int:
         from ..errors import InputError
 
         raise InputError("a USD file to validate is required (or --rules)")
+    from ..report import plural
+
     findings = validate_file(args.file)
+    errors = [f for f in findings if f.severity == "error" or args.strict]
+    n_err = len([f for f in findings if f.severity == "error"])
+    n_warn = len(findings) - n_err
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("validate", file=str(args.file), strict=bool(args.strict), passed=not errors,
+                   errors=n_err, warnings=n_warn,
+                   findings=[{"rule": f.rule, "severity": f.severity, "path": f.path, "variant": f.variant,
+                              "message": f.message} for f in findings])
+        return 1 if errors else 0
     for f in findings:
         print(f)
-    errors = [f for f in findings if f.severity == "error" or args.strict]
-    print(f"{args.file}: {len([f for f in findings if f.severity == 'error'])} errors, "
-          f"{len([f for f in findings if f.severity != 'error'])} warnings")
+    print(f"{args.file}: {plural(n_err, 'error')}, {plural(n_warn, 'warning')}")
     return 1 if errors else 0
