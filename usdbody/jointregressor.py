@@ -275,20 +275,29 @@ def _concat(sets) -> BodySet:
     )
 
 
+TRAINING_STEPS = 6  # the progress callback's calls in train_for_template
+
+
 def training_bodies(source, template: Template, seed: int = TRAIN_SEED,
-                    n_population: int = N_POPULATION_PER_SEX, n_wide: int = N_WIDE_PER_SEX) -> BodySet:
+                    n_population: int = N_POPULATION_PER_SEX, n_wide: int = N_WIDE_PER_SEX,
+                    progress=None) -> BodySet:
     """Training set: ``n_population`` population bodies per sex (seeds ``seed``,
     ``seed + 1``) plus ``2 * n_wide`` wide-range bodies (seed ``seed + 2``)."""
     from .makehuman_population import sample_population
 
-    sets = [sample_population(source, n_population, sex, seed + i, template=template)
-            for i, sex in enumerate(("female", "male"))]
+    say = progress or (lambda step: None)
+    sets = []
+    for i, sex in enumerate(("female", "male")):
+        say(f"generating {n_population} {sex} training bodies")
+        sets.append(sample_population(source, n_population, sex, seed + i, template=template))
+    say(f"generating {2 * n_wide} wide-range training bodies")
     sets.append(wide_bodies(source, template, 2 * n_wide, seed + 2))
     return _concat(sets)
 
 
 def train_for_template(source, template: Template, n_support: int = DEFAULT_SUPPORT,
-                       ridge: float = DEFAULT_RIDGE, seed: int = TRAIN_SEED) -> tuple[JointRegressor | None, str]:
+                       ridge: float = DEFAULT_RIDGE, seed: int = TRAIN_SEED,
+                       progress=None) -> tuple[JointRegressor | None, str]:
     """Learn the template's joint regressor from generated MakeHuman bodies.
 
     source : usdbody.makehuman.MakeHumanSource (needs the full targets folder)
@@ -303,14 +312,18 @@ def train_for_template(source, template: Template, n_support: int = DEFAULT_SUPP
     """
     from .makehuman_population import sample_population
 
+    say = progress or (lambda step: None)
     t0 = time.perf_counter()
     try:
-        train = training_bodies(source, template, seed)
+        train = training_bodies(source, template, seed, progress=progress)
+        say(f"generating {2 * N_HELDOUT_PER_SEX} held-out bodies")
         held = _concat([sample_population(source, N_HELDOUT_PER_SEX, sex, seed + 100 + i, template=template)
                         for i, sex in enumerate(("female", "male"))])
     except SourceError as e:
         return None, f"cannot generate training bodies: {e}"
+    say("fitting the joint regressor")
     reg = fit_joint_regressor(template, train, n_support=n_support, ridge=ridge)
+    say("checking it on the held-out bodies")
     acc = accuracy(template, joint_errors(reg, held))
     note = (f"joint regressor: {reg.indices.shape[1]} vertices per joint, learned from {len(train)} MakeHuman "
             f"bodies (seed {seed}); held-out {len(held)} bodies: {format_accuracy(acc)}; "

@@ -47,7 +47,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    import sys
     import time
 
     from ..errors import ParameterError
@@ -63,24 +62,21 @@ def run(args) -> int:
     refuse_overwriting_inputs(out, args.template, args.examples)
     t0 = time.perf_counter()
 
-    show = args.progress or sys.stderr.isatty()
+    from ..progress import Steps
 
-    def progress(step):
-        if show:
-            print(f"  [{time.perf_counter() - t0:5.1f} s] {step}", file=sys.stderr, flush=True)
-
-    progress("reading")
-    template = skel_io.read_template(args.template)
-    bodies = examples_io.read_examples(args.examples, template)
     cal = tuple(args.calibrate) if args.calibrate and [c.lower() for c in args.calibrate] != ["none"] else None
     if args.bounds and cal is None:
         raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
-    model.fit(template, bodies, progress=progress)
-    progress("writing")
-    write_model(model, template, args.template, out)
+    with Steps(7, "fit", enabled=True if args.progress else None) as steps:
+        steps.say("reading")
+        template = skel_io.read_template(args.template)
+        bodies = examples_io.read_examples(args.examples, template)
+        model.fit(template, bodies, progress=steps.say)
+        steps.say("writing")
+        write_model(model, template, args.template, out)
     seconds = time.perf_counter() - t0
     if args.json:
         from ..jsonout import print_json

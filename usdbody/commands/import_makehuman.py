@@ -29,6 +29,7 @@ def add_arguments(p):
     p.add_argument("--max-influences", type=int, default=4, metavar="N", help="joint influences per vertex (default 4)")
     p.add_argument("--no-regressor", action="store_true",
                    help="do not learn the surface-to-joint regressor (needs the full MakeHuman targets)")
+    p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
 
@@ -37,16 +38,24 @@ def run(args) -> int:
     from ..usdio import skel as skel_io
     from ..usdio.stage import check_output_path
 
+    from ..jointregressor import TRAINING_STEPS
+    from ..progress import Steps
+
     out = check_output_path(args.out)
     t0 = time.perf_counter()
-    source = MakeHumanSource(args.source)
-    template, report = build_template(source, rig=args.rig, max_influences=args.max_influences)
+    with Steps(2 + (0 if args.no_regressor else TRAINING_STEPS) + 1, "import-makehuman",
+               enabled=True if args.progress else None) as steps:
+        steps.say("reading the MakeHuman assets")
+        source = MakeHumanSource(args.source)
+        steps.say(f"building the template (rig {args.rig})")
+        template, report = build_template(source, rig=args.rig, max_influences=args.max_influences)
+        regressor_note = "no joint regressor (--no-regressor)"
+        if not args.no_regressor:
+            template, regressor_note = _with_regressor(source, template, steps.say)
+        steps.say(f"writing {out.name}")
+        skel_io.write_template(template, out)
     for w in report.warnings:
         warnings.warn(w)
-    regressor_note = "no joint regressor (--no-regressor)"
-    if not args.no_regressor:
-        template, regressor_note = _with_regressor(source, template)
-    skel_io.write_template(template, out)
     print(f"{out}: {report.n_vertices} vertices, {report.n_joints} joints (rig {report.rig}), "
           f"<= {args.max_influences} influences per vertex")
     print(f"  pruning dropped {100 * report.dropped_weight_share:.3f} % of the skin weight; "
@@ -56,11 +65,11 @@ def run(args) -> int:
     return 0
 
 
-def _with_regressor(source, template):
+def _with_regressor(source, template, progress=None):
     """Learn the joint regressor when the source has the targets it needs; say what happened."""
     from ..jointregressor import attach_regressor, train_for_template
 
-    regressor, note = train_for_template(source, template)
+    regressor, note = train_for_template(source, template, progress=progress)
     if regressor is None:
         warnings.warn(f"{source.root}: {note}; joints will follow the skinning fit only")
         return template, f"no joint regressor ({note})"
