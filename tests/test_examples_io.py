@@ -66,7 +66,7 @@ def test_obj_round_trip_through_import_meshes(tmp_path, template):
         files.append(str(write_obj(tmp_path / f"{name}.obj", pts, template.face_vertex_counts,
                                    template.face_vertex_indices, name)))
     out = tmp_path / "scans.usda"
-    assert main(["import-meshes", "--template", str(TEMPLATE), *files, "--out", str(out)]) == 0
+    assert main(["import-meshes", "--template", str(TEMPLATE), *files, "--sex", "female", "--out", str(out)]) == 0
     back = examples_io.read_examples(out, template)
     assert back.names == bodies.names
     assert np.abs(back.points - bodies.points).max() <= 1e-7
@@ -81,7 +81,7 @@ def test_bad_mesh_files(tmp_path, template, capsys):
     pts = template.points
     counts, idx = template.face_vertex_counts, template.face_vertex_indices
     out = str(tmp_path / "o.usda")
-    base = ["import-meshes", "--template", str(TEMPLATE)]
+    base = ["import-meshes", "--template", str(TEMPLATE), "--sex", "female"]
     more = write_obj(tmp_path / "more.obj", np.vstack([pts, pts[:1]]), counts, idx)
     _fails(base + [str(more), "--out", out], out, capsys, "more.obj", "13381", "13380")
     swapped = idx.copy()

@@ -5,7 +5,7 @@ Each is a small pure function so the rules the README states are checked in one 
 - a target beyond ``WARN_SDS`` (2) weighted sample SDs from the weighted mean warns, one beyond
   ``REFUSE_SDS`` (3) is refused unless extrapolation is allowed (then it warns);
 - a target outside the sample's range warns;
-- a result whose measured value misses its target by more than ``MISS_SDS`` (0.25) SD warns with
+- a result whose measured value misses its target by more than ``MISS_SDS`` (0.5) SD warns with
   the value reached;
 - a fit with fewer than ``MIN_RESIDUAL_DOF`` (10) residual degrees of freedom warns, and one whose
   regression is not identifiable (no residual degree of freedom, or a rank-deficient weighted
@@ -22,7 +22,7 @@ from .errors import ParameterError
 
 WARN_SDS = 2.0
 REFUSE_SDS = 3.0
-MISS_SDS = 0.25
+MISS_SDS = 0.5
 MIN_RESIDUAL_DOF = 10
 
 

@@ -6,7 +6,8 @@ NAME = "import-meshes"
 HELP = "import registered scans (OBJ/PLY in template vertex order) as a correspondence set"
 DESCRIPTION = """Import bodies given as OBJ or PLY files that keep the template's vertex order (read
 with trimesh, never merging or reordering vertices). Faces are checked against the template.
-Each body is named after its file, without the extension.
+Each body is named after its file, without the extension. Mesh files do not record a sex, so
+--sex is required (import each sex into its own set); the set records it per body.
 
 example:
   usdbody import-meshes --template sample_assets/template.usda scans/*.obj --sex female --out scans.usdc"""
@@ -18,7 +19,8 @@ def add_arguments(p):
     p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
     p.add_argument("--template", required=True, metavar="T", type=input_path,
                    help="template asset (or the sample name template)")
-    p.add_argument("--sex", choices=("female", "male"), default="female", help="sex of every body (default female)")
+    p.add_argument("--sex", required=True, choices=("female", "male"),
+                   help="sex of every body: mesh files do not record it, and it picks the body-fat equation")
     p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")

@@ -151,9 +151,10 @@ def _rigged_bodies(stage, path, args):
         raise InputError(f"{path}: {root.GetPath()} has no variant {args.variant!r} in {args.variant_set!r} "
                          f"(variants: {', '.join(names)})")
     if names and not args.variant:
-        # USD keeps variants in name order; the file's selection (modify's `original`) leads.
+        # In the order they were made (usdBody:variantOrder, `original` first); else the selection leads.
         selected = root.GetVariantSets().GetVariantSet(args.variant_set).GetVariantSelection()
-        names = sorted(names, key=lambda n: (n != selected, n))
+        if not root.GetAttribute("usdBody:variantOrder"):
+            names = sorted(names, key=lambda n: (n != selected, n))
     chosen = [args.variant] if args.variant else (names or [None])
     k = stage_io.stage_to_metres_yup(stage)
     param_attr = root.GetAttribute("usdBody:parameterNames")

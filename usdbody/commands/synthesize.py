@@ -20,6 +20,8 @@ def add_arguments(p):
     p.add_argument("--set", nargs="+", required=True, metavar="param=value", help="parameter values")
     p.add_argument("--name", default="Synthesized", help="SkelRoot name (default Synthesized)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept values beyond 3 sample SDs")
+    p.add_argument("--sex", choices=("female", "male"),
+                   help="the body's sex when the model's examples are of both sexes (it picks the body-fat equation)")
     p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
     from ..jsonout import add_json_argument
@@ -56,7 +58,11 @@ def run(args) -> int:
     shape = model.synthesize(template, x)
     sexes = sorted(set(model.sexes_))
     body = rebind(template, shape.points, shape.joints, name=args.name)
-    sex = sexes[0] if len(sexes) == 1 else "female"
+    if len(sexes) == 1 and args.sex and args.sex != sexes[0]:
+        raise ParameterError(f"--sex {args.sex}: {args.model} was fitted on {sexes[0]} bodies only")
+    if len(sexes) != 1 and not args.sex:
+        raise ParameterError(f"{args.model}: was fitted on {' and '.join(sexes)} bodies; pass --sex female or --sex male")
+    sex = args.sex or sexes[0]
     measured = measure_params(model, template, shape.points, sex)
     missed = warn_missed(args.name, model.parameter_names, x, measured, model.parameters_,
                          hint="the average body E(x) meets its parameters only approximately")

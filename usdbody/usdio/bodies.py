@@ -46,10 +46,13 @@ def _sex(value, override, what):
 
 
 def variant_names(stage: Usd.Stage, root: Usd.Prim, variant_set: str = DEFAULT_VARIANT_SET) -> list:
+    """The variant set's variants in the order they were made (usdBody:variantOrder), else by name."""
+    from .variants import ordered_variants
+
     vsets = root.GetVariantSets()
     if not vsets.HasVariantSet(variant_set):
         return []
-    return list(vsets.GetVariantSet(variant_set).GetVariantNames())
+    return ordered_variants(root, vsets.GetVariantSet(variant_set).GetVariantNames())
 
 
 def read_variant(stage: Usd.Stage, root: Usd.Prim, variant: str, variant_set: str = DEFAULT_VARIANT_SET) -> Template:

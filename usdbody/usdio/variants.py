@@ -30,6 +30,7 @@ from . import stage as stage_io
 from ._plugin import require_schema
 
 VARIANT_SET = "bodyShape"
+VARIANT_ORDER = "usdBody:variantOrder"
 SLIDERS = "Sliders"
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 
@@ -152,6 +153,9 @@ def build_variant_stage(base: Template, variants, *, default: str | None = None,
     UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
     if blend_shapes:
         author_blend_shapes(stage, prim, blend_shapes)
+    # USD keeps a variant set's variants by name; the order they were made in is recorded beside them.
+    prim.CreateAttribute(VARIANT_ORDER, Sdf.ValueTypeNames.TokenArray,
+                         variability=Sdf.VariabilityUniform).Set(Vt.TokenArray(names))
     vset = prim.GetVariantSets().AddVariantSet(variant_set)
     for v in variants:
         vset.AddVariant(v.name)
@@ -160,6 +164,14 @@ def build_variant_stage(base: Template, variants, *, default: str | None = None,
             author_shape_opinions(prim, v)
     vset.SetVariantSelection(default or variants[0].name)
     return stage
+
+
+def ordered_variants(root: Usd.Prim, names) -> list:
+    """``names`` in the order recorded in usdBody:variantOrder (original first), others after by name."""
+    attr = root.GetAttribute(VARIANT_ORDER)
+    recorded = [str(n) for n in attr.Get()] if attr and attr.HasAuthoredValue() else []
+    rank = {n: i for i, n in enumerate(recorded)}
+    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
 
 
 def write_variant_asset(path, base: Template, variants, **kwargs):
@@ -231,6 +243,8 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
     prim_spec.variantSelections.clear() if hasattr(prim_spec.variantSelections, "clear") else None
     if variant_set in list(prim_spec.variantSetNameList.prependedItems):
         prim_spec.variantSetNameList.prependedItems.remove(variant_set)
+    if VARIANT_ORDER in prim_spec.attributes:  # it ordered the variant set just removed
+        prim_spec.RemoveProperty(prim_spec.attributes[VARIANT_ORDER])
     check = Usd.Stage.Open(flat)
     check_root = check.GetPrimAtPath(root.GetPath())
     left = [str(p.GetPath()) for p in check.Traverse() if p.GetVariantSets().GetNames()]
