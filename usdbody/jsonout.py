@@ -44,8 +44,8 @@ def document(command: str, version: int = 1, **fields) -> dict:
     return {"schema": f"usdbody.{command}/{version}", **plain(fields)}
 
 
-def print_json(command: str, version: int = 1, *, file=None, **fields) -> None:
+def print_json(command: str, version: int = 1, *, stream=None, **fields) -> None:
     """Print the document of ``command`` (see :func:`document`), indented, keys in the given order."""
-    out = file or sys.stdout
+    out = stream or sys.stdout
     out.write(json.dumps(document(command, version, **fields), indent=2, allow_nan=False) + "\n")
     out.flush()

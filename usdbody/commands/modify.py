@@ -12,8 +12,9 @@ modified body vector puts them, no scale), new rest shape, skin weights carried 
 
 The output's defaultPrim is a SkelRoot with the variant set bodyShape: `original` (the input, the
 default selection) plus every named variant, each self-contained. BlendShapes on the mesh hold the
-rest-shape change per unit of each parameter (weight 0) for dialling in a DCC; the skeleton does
-not follow those sliders.
+rest-shape change of one weighted sample SD of each parameter, up (<param>_plus_1sd) and down
+(<param>_minus_1sd), at weight 0, so a DCC's 0..1 shape-key sliders (Blender's) dial 0..1 SD
+either way; the skeleton does not follow those sliders.
 
 BODY is a rigged asset (from `usdbody rig`), a correspondence set entry (--body NAME), or an
 OBJ/PLY in template order; a body that is not rigged is rigged first.
@@ -89,7 +90,7 @@ def run(args) -> int:
     from ..usdio.bodies import load_bodies
     from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path, valid_identifier
-    from ..usdio.variants import ShapeVariant, write_variant_asset
+    from ..usdio.variants import ShapeVariant, sd_sliders, write_variant_asset
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
@@ -123,11 +124,11 @@ def run(args) -> int:
         results.append(r)
         variants.append(ShapeVariant(n, r.shape, params, tuple(r.target), tuple(modifier.source), tuple(r.measured),
                                      extra={"requested": [float(v) for v in r.requested], "iterations": r.iterations}))
-    blend = {f"per_unit_{p}": d for p, d in model.shape_per_unit(template).items()}
+    blend, blend_info = sd_sliders(model.parameters_, model.shape_per_unit(template))
     model_rel = os.path.relpath(os.path.abspath(args.model), os.path.dirname(os.path.abspath(out)))
     info = {**dict(rigged.info), "model": model_rel, "source_body": loaded.name}
     write_variant_asset(out, rigged, variants, default="original", variant_set=args.variant_set,
-                        blend_shapes=blend, model_asset=model_rel, info=info)
+                        blend_shapes=blend, blend_info=blend_info, model_asset=model_rel, info=info)
     if args.json:
         from ..jsonout import print_json
 
@@ -145,7 +146,8 @@ def run(args) -> int:
         return 0
     print(f"{out}: {rigged.name}, {len(variants)} variants in {args.variant_set!r} ({time.perf_counter() - t0:.2f} s)")
     print(variant_table(model.parameters_, modifier.source, results, args.exact))
-    print("  measured (target); blend shapes per_unit_<param> hold the rest-shape change per unit")
+    print("  measured (target); blend shapes <param>_plus_1sd / _minus_1sd: weight 1 = one sample SD ("
+          + ", ".join(f"{p.name} {p.std:.{DIGITS.get(p.unit, 3)}f}" for p in model.parameters_) + ")")
     return 0
 
 

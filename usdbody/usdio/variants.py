@@ -100,14 +100,37 @@ def author_shape_opinions(root: Usd.Prim, variant: ShapeVariant) -> None:
         root.SetCustomDataByKey("usdbody:variant", skel_io._plain(variant.extra))
 
 
-def author_blend_shapes(stage: Usd.Stage, root: Usd.Prim, blend_shapes: dict) -> None:
-    """BlendShapes on the mesh plus a joint-less SkelAnimation holding their weights at 0."""
-    names = sorted(blend_shapes)
+def sd_sliders(parameters, per_unit: dict) -> tuple:
+    """Blend shapes whose 0..1 weight means 0..1 weighted sample SD of a parameter, up and down.
+
+    parameters : ParameterInfo records (name, unit, std) ; per_unit : {name: (n_vertices, 3)} rest-shape
+    change per +1 unit of each parameter (exact for any body: the rest shape is linear in it).
+    Returns ({slider name: (n_vertices, 3) offsets}, {slider name: customData}) in parameter order,
+    ``<param>_plus_1sd`` then ``<param>_minus_1sd``: a DCC whose sliders run 0..1 (Blender) can go
+    both ways, and weight 1 is one SD, a step the sample itself spans.
+    """
+    shapes, info = {}, {}
+    for p in parameters:
+        for sign, word in ((1.0, "plus"), (-1.0, "minus")):
+            name = f"{p.name}_{word}_1sd"
+            shapes[name] = sign * float(p.std) * np.asarray(per_unit[p.name], dtype=np.float64)
+            info[name] = {"parameter": p.name, "change_per_weight": sign * float(p.std), "unit": p.unit}
+    return shapes, info
+
+
+def author_blend_shapes(stage: Usd.Stage, root: Usd.Prim, blend_shapes: dict, info: dict | None = None) -> None:
+    """BlendShapes on the mesh (in the given order) plus a joint-less SkelAnimation holding their weights at 0.
+
+    info : {name: dict} written as each BlendShape's customData["usdbody"] (what weight 1 means).
+    """
+    names = list(blend_shapes)
     mesh_path = root.GetPath().AppendChild(skel_io.MESH_NAME)
     targets = []
     for name in names:
         bs = UsdSkel.BlendShape.Define(stage, mesh_path.AppendChild("BlendShapes").AppendChild(name))
         bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(blend_shapes[name], dtype=np.float32)))
+        if info and name in info:
+            bs.GetPrim().SetCustomDataByKey("usdbody", skel_io._plain(info[name]))
         targets.append(bs.GetPath())
     binding = UsdSkel.BindingAPI(stage.GetPrimAtPath(mesh_path))
     binding.CreateBlendShapesAttr(Vt.TokenArray(names))
@@ -121,7 +144,7 @@ def author_blend_shapes(stage: Usd.Stage, root: Usd.Prim, blend_shapes: dict) ->
 
 def build_variant_stage(base: Template, variants, *, default: str | None = None, variant_set: str = VARIANT_SET,
                         blend_shapes: dict | None = None, model_asset: str | None = None,
-                        info: dict | None = None) -> Usd.Stage:
+                        info: dict | None = None, blend_info: dict | None = None) -> Usd.Stage:
     """An in-memory stage of the variant asset (see the module docstring)."""
     require_schema()
     names = [check_variant_name(v.name) for v in variants]
@@ -152,7 +175,7 @@ def build_variant_stage(base: Template, variants, *, default: str | None = None,
     skel_io.author_mesh_static(mesh, base)
     UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
     if blend_shapes:
-        author_blend_shapes(stage, prim, blend_shapes)
+        author_blend_shapes(stage, prim, blend_shapes, blend_info)
     # USD keeps a variant set's variants by name; the order they were made in is recorded beside them.
     prim.CreateAttribute(VARIANT_ORDER, Sdf.ValueTypeNames.TokenArray,
                          variability=Sdf.VariabilityUniform).Set(Vt.TokenArray(names))
