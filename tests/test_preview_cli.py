@@ -92,7 +92,7 @@ def test_rigged_asset(assets, tmp_path, capsys):
     img = _image(out)
     assert len(_ground_rows(img)) == 4  # two views, a 2-px ground line each
     assert _columns(img, 0) == 1 and _columns(img, 1) == 1
-    assert f"{out}: 1 bodies x 2 views" in capsys.readouterr().out
+    assert f"{out}: 1 body x 2 views" in capsys.readouterr().out
     assert [p.name for p in tmp_path.iterdir()] == ["r.png"]  # no temp file left
 
 
@@ -123,9 +123,9 @@ def test_labels_hold_the_measured_values(assets):
     assert value_label(PARAMS, (38.04, 1.4549, 175.0)) == "fat 38.0 %  hwr 1.45  175.0 cm"
     assert value_label(("waist_cm", "neck_cm"), (80.0, 33.333)) == "waist 80.0 cm  neck 33.3 cm"
     bodies, _, _ = load_preview_bodies(_args(assets["variants"]))
-    assert [b.label for b in bodies] == [
-        "original\nfat 20.0 %  hwr 1.45  160.0 cm", "narrow\nfat 22.0 %  hwr 1.45  162.0 cm",
-        "tall\nfat 23.0 %  hwr 1.45  163.0 cm", "wide\nfat 21.0 %  hwr 1.45  161.0 cm"]
+    assert [b.label for b in bodies] == [  # in the order they were made (usdBody:variantOrder)
+        "original\nfat 20.0 %  hwr 1.45  160.0 cm", "wide\nfat 21.0 %  hwr 1.45  161.0 cm",
+        "narrow\nfat 22.0 %  hwr 1.45  162.0 cm", "tall\nfat 23.0 %  hwr 1.45  163.0 cm"]
 
 
 def test_joints_change_pixels(assets, tmp_path):
@@ -178,7 +178,7 @@ def test_frame_on_every_variant_uses_each_variants_mesh(assets, tiny_template, t
 
     bodies = load_preview_bodies(_args(assets["animated"], frame=5))[0]
     scales = {"original": (1.0, 1.0), "wide": (1.8, 1.0), "narrow": (0.6, 1.0), "tall": (1.0, 1.4)}
-    assert [b.label.split()[0] for b in bodies] == ["original", "narrow", "tall", "wide"]
+    assert [b.label.split()[0] for b in bodies] == list(VARIANTS)  # the order they were made
     for b in bodies:
         mesh = _widened(tiny_template, *scales[b.label.split()[0]]).points
         expected = skin_pose(tiny_template, assets["bend_frames"][5], mesh)

@@ -58,12 +58,15 @@ class PreviewBody:
     points : (n_vertices, 3) float64, metres, +Y up, facing +Z.
     joints : (n_joints, 3) float64 or None, joint centres in the same space.
     joint_parents : (n_joints,) int64 or None, parent index per joint, -1 for roots.
+    joint_drawn : (n_joints,) bool or None (all): joints to draw; a bone is drawn when both its
+        ends are. Hide joints that move no vertex (MakeHuman's Root, at the floor).
     """
 
     label: str
     points: np.ndarray
     joints: np.ndarray | None = None
     joint_parents: np.ndarray | None = None
+    joint_drawn: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "label", str(self.label))
@@ -73,6 +76,8 @@ class PreviewBody:
                 object.__setattr__(self, "joints", np.asarray(self.joints, dtype=np.float64))
             if self.joint_parents is not None:
                 object.__setattr__(self, "joint_parents", np.asarray(self.joint_parents, dtype=np.int64))
+            if self.joint_drawn is not None:
+                object.__setattr__(self, "joint_drawn", np.asarray(self.joint_drawn, dtype=bool))
         except (TypeError, ValueError) as exc:
             raise ParameterError(f"body {self.label!r}: points or joints are not "
                                  f"numeric arrays ({exc})") from None
@@ -311,12 +316,17 @@ def _check_body(body: PreviewBody, n_vertices: int) -> None:
     if par is not None and (par.shape != (len(j),) or (par < -1).any() or (par >= len(j)).any()):
         raise ParameterError(f"body {body.label!r}: joint_parents must be ({len(j)},) "
                              f"indices in [-1, {len(j)})")
+    if body.joint_drawn is not None and body.joint_drawn.shape != (len(j),):
+        raise ParameterError(f"body {body.label!r}: joint_drawn must be ({len(j)},) booleans")
 
 
 def _view_coords(body: PreviewBody, frame: np.ndarray) -> tuple:
     """Body points and joints (or None) in a view frame: ((n, 3), (m, 3) | None)."""
     pts = body.points @ frame.T
-    return pts, (None if body.joints is None else body.joints @ frame.T)
+    if body.joints is None:
+        return pts, None
+    drawn = body.joints if body.joint_drawn is None else body.joints[body.joint_drawn]
+    return pts, drawn @ frame.T
 
 
 def _extent(pts: np.ndarray, joints) -> tuple:
@@ -432,21 +442,23 @@ def _splat(image: np.ndarray, centres: np.ndarray, radius: float, colour) -> Non
     image[p[ok, 1], p[ok, 0]] = colour
 
 
-def draw_skeleton(image: np.ndarray, uv: np.ndarray, parents) -> None:
+def draw_skeleton(image: np.ndarray, uv: np.ndarray, parents, drawn=None) -> None:
     """Draw bones (joint to parent) and joint dots on top of (H, W, 3) ``image``.
 
-    uv : (m, 2) pixel coordinates; parents : (m,) int or None.
+    uv : (m, 2) pixel coordinates; parents : (m,) int or None; drawn : (m,) bool or None (all).
     """
+    drawn = np.ones(len(uv), dtype=bool) if drawn is None else np.asarray(drawn, dtype=bool)
     if parents is not None:
-        child = np.flatnonzero(parents >= 0)
+        child = np.flatnonzero((parents >= 0) & drawn)
+        child = child[drawn[parents[child]]]
         a, b = uv[child], uv[parents[child]]
         # Two dots per pixel of bone length leave no gaps in a 1-pixel-radius line.
         steps = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) * 2), 1).astype(np.int64)
         seg = np.repeat(np.arange(len(child)), steps + 1)
         s = (np.arange(len(seg)) - np.repeat(np.cumsum(steps + 1) - steps - 1, steps + 1)) / steps[seg]
         _splat(image, a[seg] + (b[seg] - a[seg]) * s[:, None], 1.0, BONE_COLOUR)
-    _splat(image, uv, 3.2, (255, 255, 255))
-    _splat(image, uv, 2.2, JOINT_COLOUR)
+    _splat(image, uv[drawn], 3.2, (255, 255, 255))
+    _splat(image, uv[drawn], 2.2, JOINT_COLOUR)
 
 
 def render_views(bodies: Sequence[PreviewBody], face_vertex_counts, face_vertex_indices,
@@ -497,7 +509,7 @@ def _draw_row(image, r, view, bodies, tris, lay, ss) -> None:
             np.round(sub * 255).astype(np.uint8)
         if body.joints is not None:
             uv = _to_pixels(body.joints @ frame.T, *args)
-            draw_skeleton(image[top:top + gr + _LABEL_GAP, left:left + w], uv, body.joint_parents)
+            draw_skeleton(image[top:top + gr + _LABEL_GAP, left:left + w], uv, body.joint_parents, body.joint_drawn)
         draw_text(image, body.label, top + gr + 2 + _LABEL_GAP, left + w // 2, TEXT_COLOUR, _LABEL_SCALE)
         left += w
     title_scale = 2

@@ -190,8 +190,13 @@ def _rigged_bodies(stage, path, args):
         elif not (np.array_equal(topology[0], t.face_vertex_counts)
                   and np.array_equal(topology[1], t.face_vertex_indices)):
             raise InputError(f"{path}: variant {v!r} has faces that differ from variant {chosen[0]!r}")
+        drawn = None
+        if args.joints:
+            # An unweighted joint (MakeHuman's Root, at the floor) deforms nothing: no dot, no bone to it.
+            drawn = np.zeros(t.n_joints, dtype=bool)
+            drawn[np.unique(t.joint_indices[t.joint_weights > 0])] = True
         out.append(PreviewBody(label, pts, joints if args.joints else None,
-                               t.rig.parents if args.joints else None))
+                               t.rig.parents if args.joints else None, drawn))
     return out, topology, []
 
 
