@@ -259,3 +259,25 @@ def test_six_real_variants_side_by_side(tmp_path):
     out = tmp_path / "six.png"
     assert _run(path, "--joints", "--out", out) == 0
     assert _columns(_image(out)) == 6
+
+
+def test_unweighted_root_joint_is_not_drawn(tmp_path):
+    """MakeHuman's Root (at the floor, no skin weight) gets no dot and no bone up to the pelvis."""
+    from types import SimpleNamespace
+
+    from conftest import SAMPLE
+    from usdbody.commands.preview import load_preview_bodies
+    from usdbody.preview import draw_skeleton
+
+    args = SimpleNamespace(file=str(SAMPLE / "template.usda"), body=None, prim=None, variant=None,
+                           all_variants=False, variant_set="bodyShape", frame=None, joints=True)
+    body = load_preview_bodies(args)[0][0]
+    hidden = [i for i, d in enumerate(body.joint_drawn) if not d]
+    assert len(hidden) == 1 and body.joints[hidden[0], 1] < body.points[:, 1].min() + 0.05  # the floor joint
+    # drawing: a bone between a drawn child and a hidden parent leaves its midpoint untouched
+    img = np.zeros((40, 40, 3), dtype=np.uint8)
+    uv = np.array([[5.0, 5.0], [35.0, 35.0]])
+    draw_skeleton(img, uv, np.array([-1, 0]), np.array([False, True]))
+    assert not img[20, 20].any() and not img[5, 5].any() and img[35, 35].any()
+    draw_skeleton(img, uv, np.array([-1, 0]))
+    assert img[20, 20].any()

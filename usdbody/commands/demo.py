@@ -4,15 +4,20 @@ from __future__ import annotations
 
 NAME = "demo"
 HELP = "run the whole pipeline on the bundled sample assets and write an explained index"
-DESCRIPTION = """Run the pipeline end to end on sample_assets/: fit the calibrated female model and
-write its report, rig two sample women, modify each (fat % at the sample's 5th and 95th
-percentiles, a lower and a higher hip-to-waist ratio, stature -8 / +8 cm, all --exact), animate
-them with the procedural walk, draw previews, validate every USD file, and write index.md.
+DESCRIPTION = """Run the pipeline end to end on the bundled sample assets: fit the calibrated female
+model and write its report, rig two visibly different sample women (the shortest and lightest,
+and the tallest and heaviest, with an ordinary hip-to-waist ratio), modify each (fat % and
+hip-to-waist ratio one sample SD down and up, stature -8 / +8 cm, every target kept within 2 SD of
+the sample mean, all --exact), animate them with the procedural walk, draw previews, validate
+every USD file, and write index.md.
 
 example:
   usdbody demo --out demo"""
 
-N_BODIES = 2
+STEP_SD = 1.0  # fat % and hip/waist variants: one weighted sample SD down and up
+STATURE_STEP_CM = 8.0
+LIMIT_SD = 1.95  # targets stay inside the 2 SD that modify warns beyond
+HWR_ORDINARY_SD = 1.75  # the two women's own hip/waist stays within this, so both directions have room
 
 
 def add_arguments(p):
@@ -73,26 +78,23 @@ def run(args) -> int:
                                                   "--calibrate", "--bounds", "0.1", "10", "--out", str(model)])
     step("writing the model report", ["report", str(model), "--out", str(out / "report")])
     m, _, _ = read_model(model)
-    fat, hwr = m.measurements_["fat_percent"], m.measurements_["hip_waist_ratio"]
-    w = m.weights_ / m.weights_.sum()
-    fat_lo, fat_hi = _weighted_percentile(fat, w, 5), _weighted_percentile(fat, w, 95)
-    hwr_lo, hwr_hi = _weighted_percentile(hwr, w, 10), _weighted_percentile(hwr, w, 90)
     walk = sorted((samples / "motions").glob("*walk*.usd*"))
     outputs = []
-    for body in _typical_bodies(m, fat_lo, fat_hi):
+    for role, body in zip(("short and light", "tall and heavy"), contrasting_bodies(m)):
         rigged = out / f"{body}_rigged.usda"
-        step(f"rigging {body}", ["rig", examples, "--body", body, "--template", template, "--out", str(rigged)])
-        stature = _measured(step, rigged)
+        step(f"rigging {body} ({role})", ["rig", examples, "--body", body, "--template", template,
+                                          "--out", str(rigged)])
+        own = _measured(step, rigged)
         shapes = out / f"{body}_shapes.usda"
+        targets = variant_targets(m, own)
         step(f"modifying {body} (6 variants, --exact)", [
             "modify", str(model), str(rigged), "--exact",
-            "--variant", f"fat_low:fat_percent={fat_lo:.2f}", "--variant", f"fat_high:fat_percent={fat_hi:.2f}",
-            "--variant", f"hwr_low:hip_waist_ratio={hwr_lo:.4f}", "--variant", f"hwr_high:hip_waist_ratio={hwr_hi:.4f}",
-            "--variant", f"short:stature_cm={stature - 8:.2f}", "--variant", f"tall:stature_cm={stature + 8:.2f}",
+            *[a for name, (p, v) in targets.items() for a in ("--variant", f"{name}:{p}={v:.4f}")],
             "--out", str(shapes)])
         step(f"previewing {body}'s variants", ["preview", str(shapes), "--all-variants", "--out",
                                                str(out / f"{body}_shapes.png")])
-        entry = {"body": body, "rigged": rigged, "shapes": shapes, "preview": out / f"{body}_shapes.png"}
+        entry = {"body": body, "role": role, "own": own, "targets": targets, "rigged": rigged, "shapes": shapes,
+                 "preview": out / f"{body}_shapes.png"}
         if walk:
             walked = out / f"{body}_walk.usda"
             step(f"animating {body} with {walk[0].name}", ["animate", str(shapes), "--animation", str(walk[0]),
@@ -107,39 +109,68 @@ def run(args) -> int:
     for p in usd_files:
         step(f"validating {p.name}", ["validate", str(p)])
     (out / "demo.log").write_text(log.getvalue())
-    _write_index(out, model, outputs, (fat_lo, fat_hi, hwr_lo, hwr_hi), walk, usd_files, time.perf_counter() - t0)
+    _write_index(out, model, m, outputs, walk, usd_files, time.perf_counter() - t0)
     print(f"[{time.perf_counter() - t0:5.1f} s] done: open {out / 'index.md'}")
     return 0
 
 
-def _typical_bodies(model, fat_lo, fat_hi):
-    """The N_BODIES sample bodies nearest the middle of the fat range, so both directions show."""
+def _z(model, name):
+    """(n,) each sample body's measured ``name`` in weighted SDs from the weighted mean."""
+    p = next(p for p in model.parameters_ if p.name == name)
+    return (model.measurements_[name] - p.mean) / p.std
+
+
+def contrasting_bodies(model) -> tuple:
+    """(short and light, tall and heavy): the sample women lowest and highest in BOTH stature and fat %.
+
+    Ranked by the less extreme of their two z-scores, among women whose hip/waist ratio is within
+    HWR_ORDINARY_SD of the mean (so its variants can go both ways). Ties break by name order.
+    """
     import numpy as np
 
-    fat = model.measurements_["fat_percent"]
-    order = np.argsort(np.abs(fat - 0.5 * (fat_lo + fat_hi)), kind="stable")
-    return [model.body_names_[i] for i in order[:N_BODIES]]
+    zf, zs, zh = _z(model, "fat_percent"), _z(model, "stature_cm"), _z(model, "hip_waist_ratio")
+    ok = np.abs(zh) <= HWR_ORDINARY_SD
+    low = np.where(ok, np.maximum(zf, zs), np.inf)
+    high = np.where(ok, np.minimum(zf, zs), -np.inf)
+    return model.body_names_[int(np.argmin(low))], model.body_names_[int(np.argmax(high))]
 
 
-def _weighted_percentile(x, w, q):
+def variant_targets(model, own) -> dict:
+    """{variant: (parameter, target)} for one woman: fat % and hip/waist STEP_SD down and up, stature
+    STATURE_STEP_CM down and up, each clipped to LIMIT_SD of the weighted sample mean."""
     import numpy as np
 
-    order = np.argsort(x, kind="stable")
-    cw = np.cumsum(np.clip(w[order], 0, None))
-    return float(np.interp(q / 100 * cw[-1], cw, x[order]))
+    info = {p.name: p for p in model.parameters_}
+
+    def clip(name, v):
+        p = info[name]
+        return float(np.clip(v, p.mean - LIMIT_SD * p.std, p.mean + LIMIT_SD * p.std))
+
+    fat, hwr = own["fat_percent"], own["hip_waist_ratio"]
+    sd_f, sd_h = info["fat_percent"].std, info["hip_waist_ratio"].std
+    return {"fat_low": ("fat_percent", clip("fat_percent", fat - STEP_SD * sd_f)),
+            "fat_high": ("fat_percent", clip("fat_percent", fat + STEP_SD * sd_f)),
+            "hwr_low": ("hip_waist_ratio", clip("hip_waist_ratio", hwr - STEP_SD * sd_h)),
+            "hwr_high": ("hip_waist_ratio", clip("hip_waist_ratio", hwr + STEP_SD * sd_h)),
+            "short": ("stature_cm", clip("stature_cm", own["stature_cm"] - STATURE_STEP_CM)),
+            "tall": ("stature_cm", clip("stature_cm", own["stature_cm"] + STATURE_STEP_CM))}
+
+
+def _info(model, name):
+    return next(p for p in model.parameters_ if p.name == name)
 
 
 def _measured(step, rigged):
+    """The rigged body's measurements {field: value} (via `usdbody measure --json`)."""
     import json
 
     text = step(f"measuring {rigged.stem}", ["measure", str(rigged), "--json"])
-    return float(json.loads(text)["bodies"][0]["stature_cm"])
+    return {k: v for k, v in json.loads(text)["bodies"][0].items() if isinstance(v, float)}
 
 
-def _write_index(out, model, outputs, targets, walk, usd_files, seconds):
+def _write_index(out, model, fitted, outputs, walk, usd_files, seconds):
     from ..report import write_text_atomic
 
-    fat_lo, fat_hi, hwr_lo, hwr_hi = targets
     rel = lambda p: p.relative_to(out).as_posix()  # noqa: E731
     lines = [
         "# usdbody demo",
@@ -159,20 +190,31 @@ def _write_index(out, model, outputs, targets, walk, usd_files, seconds):
         "",
         "## Two women, seven shapes each",
         "",
-        f"Each `*_shapes.usda` holds one SkelRoot with a `bodyShape` variant set: `original`, then fat % at the "
-        f"sample's 5th and 95th percentiles (`fat_low` {fat_lo:.1f} %, `fat_high` {fat_hi:.1f} %), a lower and a "
-        f"higher hip-to-waist ratio (`hwr_low` {hwr_lo:.3f}, `hwr_high` {hwr_hi:.3f}), and stature "
-        "8 cm lower and higher (`short`, `tall`). Parameters a variant does not name keep the woman's own "
-        "values; `--exact` iterated until the measured results met the targets.",
+        "Two sample women as different as the sample allows: the one lowest in both stature and fat %, and the "
+        "one highest in both (among those with an ordinary hip-to-waist ratio). Each keeps who she is through "
+        "every change: the model moves her along the parameters and keeps her own residual.",
+        "",
+        "Each `*_shapes.usda` holds one SkelRoot with a `bodyShape` variant set, in this order: `original`, then "
+        f"fat % one sample SD ({_info(fitted, 'fat_percent').std:.1f} %) lower and higher (`fat_low`, `fat_high`), "
+        f"the hip-to-waist ratio one SD ({_info(fitted, 'hip_waist_ratio').std:.3f}) lower and higher (`hwr_low`, "
+        f"`hwr_high`), and stature {STATURE_STEP_CM:g} cm lower and higher (`short`, `tall`). Targets stay within "
+        f"{LIMIT_SD:g} SD of the sample mean, so a woman near the sample's edge moves less that way. Parameters a "
+        "variant does not name keep the woman's own values; `--exact` iterated until the measured results met "
+        "the targets.",
         "",
     ]
     for e in outputs:
-        lines += [f"### {e['body']}", "",
+        own = e["own"]
+        cells = ", ".join(f"`{n}` {v:.{3 if p == 'hip_waist_ratio' else 1}f}" for n, (p, v) in e["targets"].items())
+        lines += [f"### {e['body']}: {e['role']}", "",
+                  f"She measures {own['stature_cm']:.1f} cm, {own['fat_percent']:.1f} % fat, hip-to-waist ratio "
+                  f"{own['hip_waist_ratio']:.3f}. Targets: {cells}.", "",
                   f"- [`{rel(e['rigged'])}`]({rel(e['rigged'])}): the sample body rigged: its own rest shape, "
                   "the template skeleton moved to its joints, the template's skin weights.",
                   f"- [`{rel(e['shapes'])}`]({rel(e['shapes'])}): the seven shapes as variants; each variant "
                   "carries its own skeleton, points and skin weights, and its target and measured parameters "
-                  "(BodyShapeAPI). Blend shapes `per_unit_*` dial the rest shape per unit of each parameter.",
+                  "(BodyShapeAPI). Blend shapes `<param>_plus_1sd` and `<param>_minus_1sd` dial the rest shape by "
+                  "up to one sample SD either way on a 0..1 slider.",
                   f"- [`{rel(e['preview'])}`]({rel(e['preview'])}): every variant, front and side, at one scale.",
                   "", f"![{e['body']} variants]({rel(e['preview'])})", ""]
         if "walk" in e:
