@@ -275,3 +275,13 @@ def _model_of(asset):
     stage = Usd.Stage.Open(str(asset))
     rel = stage.GetDefaultPrim().GetAttribute("usdBody:model").Get()
     return (asset.parent / rel).resolve()
+
+
+def test_table_columns_have_one_precision():
+    from usdbody.report import format_table
+
+    text = format_table([{"name": "a", "fat_percent": 8.5123, "hip_waist_ratio": 1.2},
+                         {"name": "b", "fat_percent": 22.31, "hip_waist_ratio": 1.4567}],
+                        ["name", "hip_waist_ratio", "fat_percent"])
+    rows = [ln.split() for ln in text.splitlines()[2:]]
+    assert rows == [["a", "1.200", "8.5"], ["b", "1.457", "22.3"]]

@@ -13,9 +13,10 @@ SHORT = {"stature_cm": "stature", "neck_cm": "neck", "waist_cm": "waist", "abdom
          "calf_cm": "calf", "hip_waist_ratio": "hip/waist", "fat_percent": "fat %"}
 
 
-def _fmt(v) -> str:
+def _fmt(v, column: str = "") -> str:
+    """One precision per column: 3 decimals for ratios, 1 for lengths (cm) and percentages."""
     if isinstance(v, float):
-        return f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}"
+        return f"{v:.3f}" if column.endswith("ratio") else f"{v:.1f}"
     return str(v)
 
 
@@ -50,7 +51,7 @@ def format_table(records, columns) -> str:
     """A fixed-width text table of dict records; column headers shortened, numbers right-aligned."""
     columns = [c for c in columns if any(r.get(c) not in (None, "") for r in records)]
     head = [SHORT.get(c, c) for c in columns]
-    rows = [[_fmt(r.get(c, "")) for c in columns] for r in records]
+    rows = [[_fmt(r.get(c, ""), c) for c in columns] for r in records]
     widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(head)]
     numeric = [all(isinstance(r.get(c), float) for r in records) for c in columns]
 
