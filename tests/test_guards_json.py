@@ -98,7 +98,7 @@ def test_fit_refuses_a_regression_that_is_not_identifiable(tmp_path, capsys, sam
     ex = _subset_set(tmp_path / "same.usdc", ["female_000"], sample_template, copies=8)
     out = tmp_path / "m.usdc"
     assert_cli_fails(["fit", "--template", "template", "--examples", ex, "--out", out], out, capsys,
-                     "not identifiable", "same value on every body")
+                     "not identifiable", "the same value on every body")
 
 
 def test_identifiability_rule():

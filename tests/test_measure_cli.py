@@ -55,10 +55,10 @@ def test_variants(capsys, tmp_path, female_model_path):
                  "--variant", "heavy:fat_percent=33", "--out", str(out)]) == 0
     capsys.readouterr()
     rows = _json(capsys, [str(out), "--all-variants"])
-    assert [r["variant"] for r in rows] == ["heavy", "original"]
-    assert rows[0]["fat_percent"] > rows[1]["fat_percent"]
+    assert [r["variant"] for r in rows] == ["original", "heavy"]  # the order they were made
+    assert rows[1]["fat_percent"] > rows[0]["fat_percent"]
     only = _json(capsys, [str(out), "--variant", "heavy"])
-    assert only == [rows[0]]
+    assert only == [rows[1]]
 
 
 def _fails(capsys, argv, needle):

@@ -44,7 +44,7 @@ def test_identity(modified):
     out, points, _ = modified
     stage = Usd.Stage.Open(str(out))
     root = stage.GetDefaultPrim()
-    assert variant_names(stage, root) == ["heavy", "original", "pear", "same", "slim", "tall"]
+    assert variant_names(stage, root) == ["original", "same", "heavy", "slim", "tall", "pear"]  # as made
     assert root.GetVariantSets().GetVariantSet("bodyShape").GetVariantSelection() == "original"
     original = read_variant(stage, root, "original")
     assert np.abs(original.points - points).max() < 1e-6

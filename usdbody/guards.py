@@ -120,7 +120,8 @@ def check_identifiable(x, weights, names) -> list:
     rank = int(np.linalg.matrix_rank(design / np.where(scale > 0, scale, 1.0)))
     if rank < p + 1:
         flat = [nm for nm, col in zip(names, x.T) if np.ptp(col) == 0]
-        why = (f"{', '.join(flat)} has the same value on every body" if flat
+        why = (f"{', '.join(flat)} {'has' if len(flat) == 1 else 'have'} the same value on every body "
+               f"(no variance)" if flat
                else "the parameters are linearly dependent on these bodies")
         raise ParameterError(f"the regression on {', '.join(names)} is not identifiable: {why} "
                              f"(design rank {rank}, need {p + 1})")
