@@ -157,3 +157,13 @@ def test_schema_source_agrees_with_the_plugin_files():
         api = cls.customData.get("apiSchemaType")
         assert kinds[cls.name] == ("singleApplyAPI" if api == "singleApply" else "concreteTyped"), cls.name
     assert not (SCHEMA_DIR / "schema.usda").exists()  # one source, outside the package
+
+
+def test_packaging_metadata():
+    import tomllib
+
+    meta = tomllib.loads((REPO / "pyproject.toml").read_text())
+    assert meta["project"]["license"] == "Apache-2.0"  # an SPDX expression, not the deprecated table
+    assert any(d.startswith("tqdm") for d in meta["project"]["dependencies"])
+    assert "demo/" in (REPO / ".gitignore").read_text().split()
+    assert "graft sample_assets" in (REPO / "MANIFEST.in").read_text()  # the sdist can build the wheel

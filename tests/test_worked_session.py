@@ -78,3 +78,6 @@ def test_worked_session_from_a_wheel_in_a_fresh_venv(tmp_path):
         assert "Traceback" not in r.stderr and str(REPO) not in r.stdout, (argv, r.stderr, r.stdout)
         out = r.stdout
     _check_outputs(work, out)
+    r = subprocess.run([str(env_dir / "bin" / "usdbody"), "demo", "--out", "demo"], cwd=work, env=env,
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and (work / "demo" / "index.md").is_file(), r.stderr
