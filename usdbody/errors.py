@@ -49,3 +49,7 @@ class ComputationError(UsdBodyError):
 
 class ValidationFailed(UsdBodyError):
     """A validator found errors."""
+
+
+class ImplausibleBodyError(InputError):
+    """A body that is not a plausible human in metres, Y up (wrong units, axis, vertex order...)."""
