@@ -96,3 +96,16 @@ def test_check_measurements_names_the_body(sample_template, female_set, faces):
     m = measure(pts, faces["counts"], faces["indices"], ["female"] * 2, names=["a", "b"])
     with pytest.raises(ImplausibleBodyError, match="^b: measures"):
         P.check_measurements(m)
+
+
+def test_turned_bodies_are_refused_only_beyond_the_limit(sample_template):
+    from scipy.spatial.transform import Rotation
+
+    p = sample_template.points
+    for deg, refused in ((10, False), (35, True)):
+        r = Rotation.from_euler("y", deg, degrees=True).as_matrix()
+        why = P.geometry_problem(p @ r.T + [3.0, 0.5, -2.0], reference=p)
+        assert (why is not None) == refused, why
+        if refused:
+            assert f"turned {deg} degrees (mostly about Y)" in why
+    np.testing.assert_allclose(P.best_rotation(p, p @ r.T), r.T, atol=1e-9)

@@ -105,5 +105,9 @@ def test_mesh_file_units_and_axis(capsys, tmp_path, sample_template):
     b = _json(capsys, [str(SAMPLE / "template.usda"), "--sex", "female"])[0]
     for f in MEASUREMENT_FIELDS:
         assert a[f] == pytest.approx(b[f], abs=1e-4), f
-    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female"]) == 0
-    assert "is the file in metres, Y up?" in capsys.readouterr().err
+    # Read as metres Y-up it lies along Z: refused, naming the option that fixes it (then the units).
+    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female"]) == 2
+    assert "the body lies along Z: pass --mesh-up z" in capsys.readouterr().err
+    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female",
+                 "--mesh-up", "z"]) == 2
+    assert "looks like centimetres: pass --mesh-scale 0.01" in capsys.readouterr().err

@@ -77,10 +77,12 @@ def test_centimetre_z_up_stage_reads_as_metres_y_up(tmp_path):
     stage.GetRootLayer().Save()
 
     back = skel_io.read_template(tmp_path / "cm.usda")
-    np.testing.assert_allclose(back.points, [(0, 1, 0),         # 100 cm up -> 1 m up (+y)
-                                             (0, 0, 0.5),       # 50 cm towards -y (front) -> +z 0.5 m
-                                             (0.2, 0, 0),       # x is unchanged
-                                             (0, 0.4, -0.3)], atol=1e-7)
+    # The geomBindTransform's (0, -4, 2) cm Z-up is (0, 0.02, 0.04) m Y-up, baked into the points.
+    np.testing.assert_allclose(back.points - [0, 0.02, 0.04],
+                               [(0, 1, 0),         # 100 cm up -> 1 m up (+y)
+                                (0, 0, 0.5),       # 50 cm towards -y (front) -> +z 0.5 m
+                                (0.2, 0, 0),       # x is unchanged
+                                (0, 0.4, -0.3)], atol=1e-7)
     assert list(back.rig.joint_paths) == ["hips", "hips/head"]
     np.testing.assert_array_equal(back.rig.parents, [-1, 0])
     bind, rest = back.rig.bind_transforms, back.rig.rest_transforms
@@ -93,7 +95,7 @@ def test_centimetre_z_up_stage_reads_as_metres_y_up(tmp_path):
     turn = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]
     np.testing.assert_allclose(bind[1, :3, :3], turn, atol=1e-12)
     np.testing.assert_allclose(rest[1, :3, :3], turn, atol=1e-12)
-    np.testing.assert_allclose(back.geom_bind_transform[3], [0, 0.02, 0.04, 1], atol=1e-12)
+    np.testing.assert_array_equal(back.geom_bind_transform, np.eye(4))
 
     # Any point moved by the head's transform in the file, then converted, lands where the converted
     # point moved by the converted transform does.

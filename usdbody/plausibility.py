@@ -36,6 +36,9 @@ UP_AXIS_SLACK = 1.05
 _UNITS = ((0.01, "centimetres"), (0.001, "millimetres"), (0.0254, "inches"), (0.1, "decimetres"),
           (100.0, "metres scaled by 0.01"), (1000.0, "metres scaled by 0.001"))
 _AXES = "XYZ"
+# A body in correspondence turned further than this from the template is refused: the body vector
+# has no rotation, so it would be rigged and modified sideways.
+MAX_TURN_DEGREES = 20.0
 
 
 @dataclass(frozen=True)
@@ -68,12 +71,23 @@ MESH_OPTIONS = Hints("--mesh-scale", "--mesh-up")
 IMPORT_OPTIONS = Hints("--scale", "--up")
 
 
+def best_rotation(reference, points) -> np.ndarray:
+    """The rotation R (3, 3), row-vector convention, that best maps centred ``reference`` onto centred
+    ``points`` (Kabsch, no reflection). reference, points : (n, 3) in correspondence."""
+    a = reference - reference.mean(axis=0)
+    b = points - points.mean(axis=0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
 def geometry_problem(points, hints: Hints = USD_INPUT, reference=None) -> str | None:
     """What is wrong with a body's shape in space, or None when it is plausible.
 
     points : (n_vertices, 3) float, metres, +Y up (as read)
     reference : optional (n_vertices, 3) template points in correspondence, to tell upside-down bodies
-    Checks: finite points; the longest extent along Y; stature (Y extent) within STATURE_RANGE_M.
+    Checks: finite points; the longest extent along Y; stature (Y extent) within STATURE_RANGE_M;
+    with ``reference``, neither upside down nor turned more than MAX_TURN_DEGREES from it.
     """
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 4:
@@ -97,11 +111,17 @@ def geometry_problem(points, hints: Hints = USD_INPUT, reference=None) -> str | 
     if reference is not None:
         ref = np.asarray(reference, dtype=np.float64)
         if ref.shape == p.shape:
-            r = np.corrcoef(p[:, 1], ref[:, 1])[0, 1]
-            if r < 0:
+            r = best_rotation(ref, p)
+            angle = float(np.degrees(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0))))
+            if r[1, 1] < 0:
                 return ("is upside down (its heights run opposite to the template's); "
                         + ("rotate it to stand along +Y" if hints.up else
                            "the file's upAxis or a rotation on the body or its parents turns it over"))
+            if angle > MAX_TURN_DEGREES:
+                axis = np.array([r[1, 2] - r[2, 1], r[2, 0] - r[0, 2], r[0, 1] - r[1, 0]])
+                about = _AXES[int(np.argmax(np.abs(axis)))]
+                return (f"is turned {angle:.0f} degrees (mostly about {about}) from the template's orientation; "
+                        f"bodies must face the template's way: remove the rotation on it or its parents")
     return None
 
 

@@ -65,13 +65,23 @@ def run(args) -> int:
     progress("reading")
     template = skel_io.read_template(args.template)
     bodies = examples_io.read_examples(args.examples, template)
+    # The plausibility guard, before anything is fitted: each body's shape in space, then its
+    # measurements (measured once here and handed to the fit).
+    from ..anthropometry import measure
+    from ..plausibility import check_body, check_measurements
+
+    for name, pts in zip(bodies.names, bodies.points):
+        check_body(pts, f"{args.examples}:{name}", reference=template.points)
+    measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                           bodies.sexes, names=bodies.names)
+    check_measurements(measurements, [f"{args.examples}:{n}" for n in bodies.names])
     cal = tuple(args.calibrate) if args.calibrate and [c.lower() for c in args.calibrate] != ["none"] else None
     if args.bounds and cal is None:
         raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
-    model.fit(template, bodies, progress=progress)
+    model.fit(template, bodies, measurements=measurements, progress=progress)
     progress("writing")
     write_model(model, template, args.template, out)
     print(summary(model, len(bodies), out, time.perf_counter() - t0))

@@ -26,7 +26,9 @@ def run(args) -> int:
 
     import numpy as np
 
+    from ..anthropometry import measure
     from ..errors import ParameterError
+    from ..plausibility import IMPORT_OPTIONS, check_body, check_measurements
     from ..meshfiles import read_mesh_points
     from ..types import BodySet
     from ..usdio import examples as examples_io
@@ -47,10 +49,14 @@ def run(args) -> int:
         if ident in seen:
             raise ParameterError(f"{f}: body name {name!r} repeats that of {seen[ident]}")
         seen[ident] = f
-        points.append(read_mesh_points(f, template, scale=args.scale, up=args.up))
+        pts = read_mesh_points(f, template, scale=args.scale, up=args.up)
+        check_body(pts, f, hints=IMPORT_OPTIONS, reference=template.points)
+        points.append(pts)
         names.append(name)
         prov.append({"source_file": str(Path(f).resolve().name)})
     bodies = BodySet(names=names, sexes=[args.sex] * len(names), points=np.stack(points), provenance=prov)
+    check_measurements(measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                               list(bodies.sexes), names=names), list(args.files))
     examples_io.write_examples(template, bodies, out)
     print(f"{out}: {len(names)} bodies imported")
     return 0

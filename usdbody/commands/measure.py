@@ -56,8 +56,11 @@ def run(args) -> int:
     template = skel_io.read_template(args.template) if args.template else None
     bodies = load_bodies(args.file, body=args.body, prim=args.prim, template=template, sex=args.sex,
                          variant=args.variant, all_variants=args.all_variants, variant_set=args.variant_set,
-                         mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)
+                         mesh_scale=args.mesh_scale, mesh_up=args.mesh_up, check="geometry")
     m = measure_loaded(bodies)
+    from ..plausibility import check_measurements
+
+    check_measurements(m, [b.what for b in bodies])
     records = m.as_records()
     for r, b in zip(records, bodies):
         r["variant"] = b.variant

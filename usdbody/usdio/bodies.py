@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +33,7 @@ class LoadedBody:
     provenance: dict = field(default_factory=dict)
     face_vertex_counts: np.ndarray | None = None
     face_vertex_indices: np.ndarray | None = None
+    what: str = ""  # the body in messages: file, prim or body name, variant
 
 
 def _sex(value, override, what):
@@ -87,9 +87,10 @@ def _load_plain_mesh(stage: Usd.Stage, prim: Usd.Prim, template: Template | None
     pts = mesh.GetPointsAttr().Get()
     if pts is None:
         raise UsdFormatError(f"{what}: the mesh has no points")
-    pts = np.asarray(pts, dtype=np.float64)
-    world = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(prim), dtype=np.float64)
-    pts = stage_io.points_to_internal(pts @ world[:3, :3] + world[3, :3], stage_io.stage_to_metres_yup(stage))
+    # An unskinned mesh is where its transforms put it: any affine map keeps it a mesh.
+    frame = stage_io.check_affine(stage_io.local_to_internal(stage, prim, what), what,
+                                  "world transform (with the stage's units and up axis)")
+    pts = stage_io.transform_points(np.asarray(pts, dtype=np.float64), frame)
     counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get() or [], dtype=np.int32)
     indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get() or [], dtype=np.int32)
     if template is not None:
@@ -99,7 +100,7 @@ def _load_plain_mesh(stage: Usd.Stage, prim: Usd.Prim, template: Template | None
     attr = prim.GetAttribute("usdbody:sex")
     recorded = str(attr.Get()) if attr and attr.HasAuthoredValue() else None
     return LoadedBody(prim.GetName(), _sex(recorded, sex, what), pts, face_vertex_counts=counts,
-                      face_vertex_indices=indices)
+                      face_vertex_indices=indices, what=what)
 
 
 def bake_geom_bind(t: Template) -> Template:
@@ -114,15 +115,52 @@ def bake_geom_bind(t: Template) -> Template:
     return t.replace(points=t.points @ g[:3, :3] + g[3, :3], geom_bind_transform=np.eye(4))
 
 
+CHECKS = ("full", "geometry", "none")
+
+
+def guard(bodies: list, check: str, template: Template | None, hints=None) -> list:
+    """Refuse (ImplausibleBodyError) the first LoadedBody that is not a plausible human, and return them.
+
+    check : "full" (shape in space and measured girths and fat %), "geometry" (shape only: for
+    commands that measure anyway and check the measurements themselves) or "none".
+    """
+    from .. import plausibility
+
+    if check not in CHECKS:
+        raise ParameterError(f"check {check!r}: expected one of {', '.join(CHECKS)}")
+    if check == "none":
+        return bodies
+    for b in bodies:
+        full = check == "full" and b.face_vertex_counts is not None
+        plausibility.check_body(b.points, b.what, sex=b.sex if full else None,
+                                counts=b.face_vertex_counts if full else None,
+                                indices=b.face_vertex_indices if full else None,
+                                hints=hints or plausibility.USD_INPUT,
+                                reference=None if template is None else template.points)
+    return bodies
+
+
 def load_bodies(path, *, body: str | None = None, prim: str | None = None, template: Template | None = None,
                 sex: str | None = None, variant: str | None = None, all_variants: bool = False,
-                variant_set: str = DEFAULT_VARIANT_SET, mesh_scale: float = 1.0, mesh_up: str = "y") -> list:
-    """Every body a command should act on, as LoadedBody records.
+                variant_set: str = DEFAULT_VARIANT_SET, mesh_scale: float = 1.0, mesh_up: str = "y",
+                check: str = "full") -> list:
+    """Every body a command should act on, as LoadedBody records, each checked by the plausibility guard.
 
     path : a template or rigged body, a variant asset (its selected variant, ``variant``, or each
         with ``all_variants``), a correspondence set (all bodies or ``body``), or an OBJ/PLY file
         in template order (needs ``template``; ``mesh_scale`` metres per file unit, ``mesh_up``).
+    check : see :func:`guard`.
     """
+    if check not in CHECKS:
+        raise ParameterError(f"check {check!r}: expected one of {', '.join(CHECKS)}")
+    from .. import plausibility
+
+    hints = plausibility.MESH_OPTIONS if Path(path).suffix.lower() in (".obj", ".ply") else plausibility.USD_INPUT
+    return guard(_load_bodies(path, body, prim, template, sex, variant, all_variants, variant_set, mesh_scale,
+                              mesh_up), check, template, hints)
+
+
+def _load_bodies(path, body, prim, template, sex, variant, all_variants, variant_set, mesh_scale, mesh_up):
     path = Path(path)
     if path.suffix.lower() in (".obj", ".ply"):
         if template is None:
@@ -130,12 +168,8 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
         from ..meshfiles import read_mesh_points
 
         pts = read_mesh_points(path, template, scale=mesh_scale, up=mesh_up)
-        height = float(np.ptp(pts[:, 1]))
-        if not 0.5 <= height <= 2.5:
-            warnings.warn(f"{path}: the body is {height:.3g} m tall; is the file in metres, Y up? "
-                          f"(--mesh-scale sets metres per file unit, --mesh-up the up axis)")
         return [LoadedBody(path.stem, _sex(None, sex, str(path)), pts, face_vertex_counts=template.face_vertex_counts,
-                           face_vertex_indices=template.face_vertex_indices)]
+                           face_vertex_indices=template.face_vertex_indices, what=str(path))]
     stage = stage_io.open_stage(path)
     if examples_io.is_example_set(stage):
         if variant or all_variants:
@@ -151,7 +185,7 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
         bodies = examples_io.examples_from_stage(stage, template, [body] if body else None)
         counts, indices = examples_io.topology_from_stage(stage)
         return [LoadedBody(n, _sex(s, sex, f"{path}:{n}"), bodies.points[i], provenance=dict(bodies.provenance[i]),
-                           face_vertex_counts=counts, face_vertex_indices=indices)
+                           face_vertex_counts=counts, face_vertex_indices=indices, what=f"{path}:{n}")
                 for i, (n, s) in enumerate(zip(bodies.names, bodies.sexes))]
     if body:
         raise InputError(f"{path}: --body names a body of a correspondence set; this file is a rigged asset "
@@ -177,5 +211,5 @@ def load_bodies(path, *, body: str | None = None, prim: str | None = None, templ
         what = f"{path}:{root.GetPath()}" + (f" variant {v}" if v else "")
         out.append(LoadedBody(root.GetName(), _sex(dict(t.info).get("sex"), sex, what), t.points,
                               variant=v or "", rigged=t, face_vertex_counts=t.face_vertex_counts,
-                              face_vertex_indices=t.face_vertex_indices))
+                              face_vertex_indices=t.face_vertex_indices, what=what))
     return out

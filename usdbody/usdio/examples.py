@@ -154,7 +154,6 @@ def read_examples(path, template: Template | None = None, names=None) -> BodySet
 
 def examples_from_stage(stage: Usd.Stage, template: Template | None = None, names=None) -> BodySet:
     where = stage.GetRootLayer().identifier
-    k = stage_io.stage_to_metres_yup(stage)
     prims = _example_prims(stage, where)
     by_name = {}
     for p in prims:
@@ -209,10 +208,13 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
             raise UsdFormatError(f"{where}: body {name!r} has usdbody:provenance that is not JSON ({exc})") from None
         out_names.append(name)
         sexes.append(sex)
-        points.append(stage_io.points_to_internal(pts, k))
+        # A body is where its transforms put it (a DCC may add some), then metres Y-up.
+        frame = stage_io.check_affine(stage_io.local_to_internal(stage, p, f"{where}:{p.GetPath()}"),
+                                      f"{where}:{p.GetPath()}", "world transform")
+        points.append(stage_io.transform_points(pts, frame))
         if has_joints:
             ja = p.GetAttribute("usdbody:referenceJoints")
-            joints.append(stage_io.points_to_internal(np.asarray(ja.Get(), dtype=np.float64), k)
+            joints.append(stage_io.transform_points(np.asarray(ja.Get(), dtype=np.float64), frame)
                           if ja and ja.HasAuthoredValue() else None)
     if len(set(out_names)) != len(out_names):
         raise UsdFormatError(f"{where}: body names are not unique")

@@ -171,7 +171,13 @@ def _array(attr, where, what, dtype) -> np.ndarray:
     return np.array(value, dtype=dtype)
 
 
-def read_rig(skel: UsdSkel.Skeleton, k: np.ndarray, where: str) -> Rig:
+def read_rig(skel: UsdSkel.Skeleton, frame: np.ndarray, where: str) -> Rig:
+    """The skeleton's joints, bind and rest transforms, carried into a frame.
+
+    frame : (4, 4) row-vector similarity from skeleton space to the wanted frame (the stage's
+        :func:`~usdbody.usdio.stage.stage_to_metres_yup`, or a skeleton's composed world transform
+        from :func:`~usdbody.usdio.stage.local_to_internal`).
+    """
     joints = skel.GetJointsAttr().Get()
     if not joints:
         raise UsdFormatError(f"{where}: {skel.GetPath()} has no joints")
@@ -193,7 +199,8 @@ def read_rig(skel: UsdSkel.Skeleton, k: np.ndarray, where: str) -> Rig:
         from ..skinning import local_from_world
 
         rest = local_from_world(bind, parents)
-    return Rig(joints, parents, stage_io.matrices_to_internal(bind, k), stage_io.matrices_to_internal(rest, k))
+    return Rig(joints, parents, stage_io.joint_matrices_to_frame(bind, frame),
+               stage_io.local_matrices_to_frame(rest, parents, frame))
 
 
 def _read_regressor(skel_prim: Usd.Prim) -> JointRegressor | None:
@@ -216,21 +223,60 @@ def _unplain(value):
     return value
 
 
-def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
-    """Read the skinned body under a SkelRoot into metres, Y-up."""
-    where = stage.GetRootLayer().identifier
-    k = stage_io.stage_to_metres_yup(stage)
-    mesh = _skinned_mesh(root, where)
+# A rest pose this far (metres, or radians) from the bind pose is a different pose, not float noise.
+REST_POSE_TOLERANCE = 1e-4
+
+
+def _skeleton_of(stage: Usd.Stage, root: Usd.Prim, mesh: UsdGeom.Mesh, where: str) -> Usd.Prim:
     binding = UsdSkel.BindingAPI(mesh.GetPrim())
-    targets = binding.GetSkeletonRel().GetForwardedTargets() if binding.GetSkeletonRel() else []
+    rel = binding.GetSkeletonRel()
+    targets = rel.GetForwardedTargets() if rel else []
+    if not targets:
+        # skel:skeleton is inherited: the nearest binding on the mesh or an ancestor wins.
+        p = mesh.GetPrim().GetParent()
+        while p and not targets and p != root.GetParent():
+            r = UsdSkel.BindingAPI(p).GetSkeletonRel()
+            targets = r.GetForwardedTargets() if r else []
+            p = p.GetParent()
     skel_prim = stage.GetPrimAtPath(targets[0]) if targets else None
     if not skel_prim or not skel_prim.IsA(UsdSkel.Skeleton):
         skels = [p for p in Usd.PrimRange(root) if p.IsA(UsdSkel.Skeleton)]
         if len(skels) != 1:
             raise UsdFormatError(f"{where}: {mesh.GetPath()} is bound to no Skeleton")
         skel_prim = skels[0]
-    rig = read_rig(UsdSkel.Skeleton(skel_prim), k, where)
-    points = stage_io.points_to_internal(_array(mesh.GetPointsAttr(), where, "points", np.float64), k)
+    return skel_prim
+
+
+def _pose_at_rest(points, ji, jw, rig: Rig) -> tuple:
+    """(points, rig) as UsdSkel shows them with no animation: skinned by the rest pose, which then
+    becomes the bind pose. Untouched when the rest pose is the bind pose (up to float noise)."""
+    from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+
+    world = forward_kinematics(rig.rest_transforms, rig.parents)
+    if np.abs(world - rig.bind_transforms).max() <= REST_POSE_TOLERANCE:
+        return points, rig
+    skinned = linear_blend_skinning(points, ji, jw, skinning_transforms(world, rig.bind_transforms))
+    return skinned, Rig(rig.joint_paths, rig.parents, world, rig.rest_transforms)
+
+
+def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
+    """Read the skinned body under a SkelRoot as UsdSkel shows it at rest, in metres, Y-up.
+
+    Skinning happens in skeleton space: points go through geomBindTransform into it (the Mesh's own
+    transform does not apply to a skinned mesh), and skeleton space goes to the world through the
+    Skeleton's and its ancestors' transforms; then metersPerUnit and upAxis. Points, bind and rest
+    transforms come back in that one frame with an identity geomBindTransform. A rest pose that
+    differs from the bind pose is applied to the points (what usdview shows) and becomes the bind pose.
+    """
+    where = stage.GetRootLayer().identifier
+    mesh = _skinned_mesh(root, where)
+    binding = UsdSkel.BindingAPI(mesh.GetPrim())
+    skel_prim = _skeleton_of(stage, root, mesh, where)
+    frame = stage_io.local_to_internal(stage, skel_prim, f"{where}:{skel_prim.GetPath()}")
+    stage_io.check_similarity(frame, f"{where}:{skel_prim.GetPath()}",
+                              "world transform (its own and its parents', with the stage's units and up axis)")
+    rig = read_rig(UsdSkel.Skeleton(skel_prim), frame, where)
+    points = _array(mesh.GetPointsAttr(), where, "points", np.float64)
     counts = _array(mesh.GetFaceVertexCountsAttr(), where, "faceVertexCounts", np.int32)
     indices = _array(mesh.GetFaceVertexIndicesAttr(), where, "faceVertexIndices", np.int32)
     ji_pv, jw_pv = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
@@ -245,6 +291,7 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     # Mesh joint order may be a subset or reordering of the skeleton's (skel:joints).
     mesh_joints = binding.GetJointsAttr().Get() if binding.GetJointsAttr() else None
     ji = ji.reshape(len(points), n_inf)
+    jw = jw.reshape(len(points), n_inf)
     if mesh_joints:
         lookup = {j: i for i, j in enumerate(rig.joint_paths)}
         try:
@@ -252,23 +299,38 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
         except KeyError as exc:
             raise UsdFormatError(f"{where}: {mesh.GetPath()} skel:joints names {exc} which the skeleton lacks") from None
         ji = remap[ji]
+    if ji.size and (ji.min() < 0 or ji.max() >= rig.n_joints):
+        raise UsdFormatError(f"{where}: {mesh.GetPath()} has joint indices outside 0..{rig.n_joints - 1}")
     gb_attr = binding.GetGeomBindTransformAttr()
-    gb = np.array(gb_attr.Get(), dtype=np.float64) if gb_attr and gb_attr.HasAuthoredValue() else np.eye(4)
+    gb = np.array(gb_attr.Get(stage_io.REST_TIME), dtype=np.float64) if gb_attr and gb_attr.HasAuthoredValue() \
+        else np.eye(4)
+    stage_io.check_affine(gb, f"{where}:{mesh.GetPath()}", "geomBindTransform")
+    to_frame = frame if np.array_equal(gb, np.eye(4)) else gb @ frame
+    points = stage_io.transform_points(points, to_frame)
+    points, rig = _pose_at_rest(points, ji, jw, rig)
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
     uvs = None
     if st and st.HasAuthoredValue():
         uvs = np.array(st.ComputeFlattened(), dtype=np.float32)
     info = root.GetCustomDataByKey("usdbody") or {}
     return Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
-                    joint_indices=ji, joint_weights=jw.reshape(len(points), n_inf),
-                    geom_bind_transform=stage_io.matrices_to_internal(gb, k), name=root.GetName(),
+                    joint_indices=ji, joint_weights=jw, geom_bind_transform=np.eye(4), name=root.GetName(),
                     info=_unplain(dict(info)), joint_regressor=_read_regressor(skel_prim))
 
 
-def read_template(path, prim_path: str | None = None) -> Template:
-    """Read a template or rigged-body asset (any metersPerUnit / upAxis) into metres, Y-up."""
+def read_template(path, prim_path: str | None = None, check: bool = True) -> Template:
+    """Read a template or rigged-body asset (any transforms, metersPerUnit, upAxis) into metres, Y-up.
+
+    check : refuse (ImplausibleBodyError) a body that is not a plausible human in that frame.
+    """
+    from ..plausibility import check_body
+
     stage = stage_io.open_stage(path)
-    return template_from_prim(stage, find_skel_root(stage, prim_path))
+    root = find_skel_root(stage, prim_path)
+    template = template_from_prim(stage, root)
+    if check:
+        check_body(template.points, f"{path}:{root.GetPath()}")
+    return template
 
 
 def check_topology(template: Template, points: np.ndarray, counts=None, indices=None, what: str = "body") -> None:

@@ -98,5 +98,118 @@ def matrices_to_internal(m: np.ndarray, k: np.ndarray) -> np.ndarray:
     return m if np.array_equal(k, np.eye(4)) else np.linalg.inv(k) @ m @ k
 
 
+# --- frames: what UsdSkel and usdview show, in metres Y-up ----------------------
+
+# Bodies are read at rest: transforms are evaluated at the earliest time (their default when they
+# have no time samples); a transform that changes over time has no single rest value.
+REST_TIME = Usd.TimeCode.EarliestTime()
+# Relative tolerance on a similarity: DCCs write float32 matrices (Blender's scale 0.99999994).
+SIMILARITY_TOLERANCE = 1e-5
+
+
+def _refuse_animated(prim: Usd.Prim, what: str) -> None:
+    """UsdFormatError when ``prim`` or an ancestor has a transform whose time samples differ."""
+    p = prim
+    while p and not p.IsPseudoRoot():
+        xf = UsdGeom.Xformable(p)
+        if xf and xf.TransformMightBeTimeVarying():
+            for op in xf.GetOrderedXformOps():
+                attr = op.GetAttr()
+                times = attr.GetTimeSamples()
+                if len(times) > 1:
+                    first = np.array(attr.Get(times[0]), dtype=np.float64)
+                    if any(not np.array_equal(first, np.array(attr.Get(t), dtype=np.float64)) for t in times[1:]):
+                        raise UsdFormatError(
+                            f"{what}: {p.GetPath()}.{op.GetOpName()} is animated ({len(times)} time samples, "
+                            f"{times[0]:g}..{times[-1]:g}); usdbody reads bodies at rest: author the transform "
+                            f"as a default value")
+        p = p.GetParent()
+
+
+def local_to_internal(stage: Usd.Stage, prim: Usd.Prim, what: str) -> np.ndarray:
+    """(4, 4) row-vector matrix taking ``prim``-local coordinates to usdbody's frame (metres, Y-up).
+
+    It composes the prim's own transform and every ancestor's (at REST_TIME, as usdview shows them),
+    then the stage's metersPerUnit and upAxis. Animated transforms are refused.
+    """
+    _refuse_animated(prim, what)
+    world = np.array(UsdGeom.XformCache(REST_TIME).GetLocalToWorldTransform(prim), dtype=np.float64)
+    if not np.isfinite(world).all():
+        raise UsdFormatError(f"{what}: the transform of {prim.GetPath()} is not finite")
+    k = stage_to_metres_yup(stage)
+    return k if np.array_equal(world, np.eye(4)) else world @ k
+
+
+def check_affine(m: np.ndarray, what: str, name: str = "transform") -> np.ndarray:
+    """m : (4, 4) row-vector matrix. UsdFormatError unless finite, affine, invertible and not mirroring."""
+    m = np.asarray(m, dtype=np.float64)
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise UsdFormatError(f"{what}: its {name} is not a finite 4x4 matrix")
+    if not np.allclose(m[:, 3], [0, 0, 0, 1], atol=1e-9):
+        raise UsdFormatError(f"{what}: its {name} is projective (last column {m[:, 3].tolist()}), expected affine")
+    det = float(np.linalg.det(m[:3, :3]))
+    scale = float(np.abs(m[:3, :3]).max())
+    if not abs(det) > 1e-12 * max(scale, 1e-300) ** 3:
+        raise UsdFormatError(f"{what}: its {name} is singular (it flattens the body)")
+    if det < 0:
+        raise UsdFormatError(f"{what}: its {name} mirrors the body (negative determinant); usdbody cannot keep "
+                             f"a mirrored skin's faces and joints consistent")
+    return m
+
+
+def check_similarity(m: np.ndarray, what: str, name: str = "transform") -> float:
+    """m : (4, 4). Its uniform scale s when m[:3, :3] = s * rotation; UsdFormatError on shear or
+    non-uniform scale, which a skeleton's rigid joints cannot carry."""
+    m = check_affine(m, what, name)
+    sv = np.linalg.svd(m[:3, :3], compute_uv=False)
+    if sv[0] - sv[-1] > SIMILARITY_TOLERANCE * sv[0]:
+        raise UsdFormatError(f"{what}: its {name} has shear or non-uniform scale (scales by "
+                             f"{', '.join(f'{v:.6g}' for v in sv)}); usdbody honours rotation, translation and "
+                             f"uniform scale on a skeleton and its parents")
+    return float(np.cbrt(np.linalg.det(m[:3, :3])))
+
+
+def transform_points(points: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """points : (..., 3) ; m : (4, 4) row-vector affine -> (..., 3) float64 (untouched for identity)."""
+    points = np.asarray(points, dtype=np.float64)
+    if np.array_equal(m, np.eye(4)):
+        return points
+    out = points @ m[:3, :3]
+    return out + m[3, :3] if np.any(m[3, :3]) else out
+
+
+def _linear(m: np.ndarray) -> np.ndarray:
+    lin = np.array(m, dtype=np.float64)
+    lin[3, :3] = 0.0
+    return lin
+
+
+def joint_matrices_to_frame(bind: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """bind : (..., 4, 4) joint-to-skeleton matrices; m : (4, 4) skeleton-to-frame similarity.
+
+    Returns joint-to-frame matrices whose joint axes are turned and scaled like the frame's, so they
+    stay rigid: inv(linear(m)) @ bind @ m. A point at joint-local x lands at its place in the frame.
+    """
+    bind = np.asarray(bind, dtype=np.float64)
+    if np.array_equal(m, np.eye(4)):
+        return bind
+    lin = _linear(m)
+    return np.linalg.inv(lin) @ bind @ m
+
+
+def local_matrices_to_frame(local: np.ndarray, parents: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """local : (n_joints, 4, 4) parent-local matrices (roots relative to the skeleton) ; parents : (n_joints,)
+    Returns the same in the frame: roots as joint_matrices_to_frame, others inv(linear(m)) @ local @ linear(m)."""
+    local = np.asarray(local, dtype=np.float64)
+    if np.array_equal(m, np.eye(4)):
+        return local
+    lin = _linear(m)
+    inv = np.linalg.inv(lin)
+    out = inv @ local @ lin
+    roots = np.asarray(parents) < 0
+    out[roots] = inv @ local[roots] @ m
+    return out
+
+
 def valid_identifier(name: str) -> bool:
     return bool(name) and Sdf.Path.IsValidIdentifier(name)
