@@ -391,6 +391,54 @@ def variant_overridden(stage):
     return out
 
 
+def _bodies_for_plausibility(stage):
+    """(prim path, points (n, 3) metres Y-up, faces or None, sex or None) of every body usdbody would read."""
+    from ..errors import UsdBodyError
+    from . import examples as examples_io
+    from . import skel as skel_io
+
+    if examples_io.is_example_set(stage):
+        try:
+            bodies = examples_io.examples_from_stage(stage)
+            faces = examples_io.topology_from_stage(stage)
+        except UsdBodyError:
+            return []  # other rules report what is wrong with the set
+        root = stage.GetDefaultPrim().GetPath()
+        return [(root.AppendChild(examples_io.identifier(n)), p, faces, s)
+                for n, p, s in zip(bodies.names, bodies.points, bodies.sexes)]
+    out = []
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdSkel.Root):
+            continue
+        try:
+            t = skel_io.template_from_prim(stage, prim)
+        except UsdBodyError:
+            continue  # not a body usdbody reads (no skinned mesh...): the skeleton rules speak for it
+        sex = dict(t.info).get("sex")
+        out.append((prim.GetPath(), t.points, (t.face_vertex_counts, t.face_vertex_indices),
+                    sex if sex in ("female", "male") else None))
+    return out
+
+
+@rule("A body (SkelRoot with a skinned mesh, or a correspondence-set entry) is a plausible human as usdbody "
+      "reads it: 0.5-2.5 m tall along +Y, longest along Y, girths and fat % in physical ranges (warning).")
+def plausible_body(stage):
+    from ..errors import UsdBodyError
+    from ..plausibility import body_problem
+
+    out = []
+    for path, points, faces, sex in _bodies_for_plausibility(stage):
+        try:
+            why = body_problem(points, sex=sex or "female", counts=faces[0], indices=faces[1])
+        except UsdBodyError as exc:
+            why = str(exc)
+        if why and sex is None and "body fat" in why:
+            why = None  # without a recorded sex the fat equation is a guess: only girths count
+        if why:
+            out.append(_f("plausible_body", path, f"as usdbody reads it, the body {why}", WARNING))
+    return out
+
+
 def _usd_validators(stage) -> list:
     registry = UsdValidation.ValidationRegistry()
     validators = [v for v in registry.GetOrLoadAllValidators()
