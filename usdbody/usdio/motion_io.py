@@ -254,11 +254,13 @@ def _relative_to(layer: Sdf.Layer, made_absolute: set, folder: Path) -> None:
     UsdUtils.ModifyAssetPaths(layer, relative)
 
 
-def _channels(local: np.ndarray, k: np.ndarray, where: str) -> list:
-    """(T, n, 4, 4) internal matrices -> per frame (translations, rotations, scales) in stage units."""
+def _channels(local: np.ndarray, k: np.ndarray, parents: np.ndarray, where: str) -> list:
+    """(T, n, 4, 4) internal matrices -> per frame (translations, rotations, scales) in skeleton space.
+
+    k : the skeleton's frame, skeleton space -> metres Y-up (:func:`~usdbody.usdio.stage.local_to_internal`).
+    """
     out = []
-    kinv = np.linalg.inv(k)
-    for i, m in enumerate(k @ local @ kinv):
+    for i, m in enumerate(stage_io.local_matrices_from_frame(local, parents, k)):
         decomposed = UsdSkel.DecomposeTransforms(Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(m)))
         if not decomposed:
             raise UsdFormatError(f"{where}: frame {i} of the retargeted motion does not decompose into "
@@ -306,7 +308,9 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     for v, b in zip(variants, bodies):
         if b.rig.joint_paths != joints:
             raise SkeletonMismatchError(f"{where}: variant {v} has other joints than variant {variants[0]}")
-    k = stage_io.stage_to_metres_yup(src)
+    # The bodies were read in usdbody's frame through the skeleton's world transform: the channels
+    # go back through it.
+    k = stage_io.local_to_internal(src, skel_prim, where)
     tcps = float(src.GetTimeCodesPerSecond())
     times = _time_codes(motion, tcps)
     result = AnimateResult(out_path, str(anim_path), list(variants) or [""], times, ())
@@ -319,7 +323,7 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
             raise ParameterError(f"{where}: {exc}") from None
         result.matched, result.root_scales, result.local = r.matched, result.root_scales + [r.root_scale], \
             result.local + [r.local]
-        channels.append(_channels(r.local, k, where))
+        channels.append(_channels(r.local, k, body.rig.parents, where))
     blend_shapes = _blend_shape_names(root)
     mesh_path = skel_io._skinned_mesh(root, where).GetPrim().GetPath()
     mesh_prim = src.GetPrimAtPath(mesh_path)
@@ -386,7 +390,8 @@ def skinned_bounds(body, local: np.ndarray, k: np.ndarray, spaces=(None,), rest_
                    pad: float = 0.0) -> list:
     """Bounds of ``body`` skinned by numpy over every frame of ``local``, one (2, 3) min/max per space.
 
-    local : (T, n_joints, 4, 4) metres ; k : the stage's :func:`~usdbody.usdio.stage.stage_to_metres_yup`.
+    local : (T, n_joints, 4, 4) metres ; k : skeleton space -> metres Y-up (the skeleton's
+        :func:`~usdbody.usdio.stage.local_to_internal`, or the stage's ``stage_to_metres_yup``).
     spaces : row-vector 4x4 maps from skeleton space (stage units) into the space of each box, None
         for skeleton space itself. rest_spaces : when given, the un-skinned mesh points are bounded
         too, mapped from the mesh's space by these (None: the mesh's space). pad : added on every
@@ -395,12 +400,11 @@ def skinned_bounds(body, local: np.ndarray, k: np.ndarray, spaces=(None,), rest_
     from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 
     skin = skinning_transforms(forward_kinematics(local, body.rig.parents), body.rig.bind_transforms)
-    kinv = None if np.array_equal(k, np.eye(4)) else np.linalg.inv(k)[:3, :3]
     lo = np.full((len(spaces), 3), np.inf)
     hi = np.full((len(spaces), 3), -np.inf)
 
     def add(p, maps):
-        p = p if kinv is None else p @ kinv
+        p = stage_io.points_from_frame(p, k)
         for i, m in enumerate(maps):
             q = p if m is None else p @ m[:3, :3] + m[3, :3]
             lo[i] = np.minimum(lo[i], q.min(axis=0))
@@ -467,7 +471,7 @@ def skinning_parity(stage: Usd.Stage, root_path, variant_set: str, variants, bod
                 root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(v)
         try:
             for f in frames:
-                usd = stage_io.points_to_internal(usd_skinned_points(stage, mesh, Usd.TimeCode(float(times[f]))), k)
+                usd = stage_io.transform_points(usd_skinned_points(stage, mesh, Usd.TimeCode(float(times[f]))), k)
                 worst = max(worst, float(np.abs(usd - skin_pose(body, local[f])).max()))
         finally:
             session.Clear()
@@ -503,7 +507,7 @@ def bind_motion_stage(rig, motion_local: np.ndarray, times, *, name: str, doc: s
     anim = UsdSkel.Animation.Define(stage, anim_path)
     anim.CreateJointsAttr(Vt.TokenArray(list(rig.joint_paths)))
     times = np.asarray(times, dtype=np.float64)
-    _author_channels(anim, _channels(np.asarray(motion_local), np.eye(4), name), times)
+    _author_channels(anim, _channels(np.asarray(motion_local), np.eye(4), rig.parents, name), times)
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim_path])
     from ..skinning import forward_kinematics
 

@@ -211,5 +211,26 @@ def local_matrices_to_frame(local: np.ndarray, parents: np.ndarray, m: np.ndarra
     return out
 
 
+def local_matrices_from_frame(local: np.ndarray, parents: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`local_matrices_to_frame`: local : (..., n_joints, 4, 4) in the frame -> skeleton's."""
+    local = np.asarray(local, dtype=np.float64)
+    lin = _linear(m)
+    out = lin @ local @ np.linalg.inv(lin)
+    if np.any(m[3, :3]):
+        roots = np.asarray(parents) < 0
+        out[..., roots, :, :] = lin @ local[..., roots, :, :] @ np.linalg.inv(m)
+    return out
+
+
+def points_from_frame(points: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`transform_points`: points : (..., 3) in the frame -> (..., 3) before ``m``."""
+    points = np.asarray(points, dtype=np.float64)
+    if np.array_equal(m, np.eye(4)):
+        return points
+    if np.any(m[3, :3]):
+        points = points - m[3, :3]
+    return points @ np.linalg.inv(m)[:3, :3]
+
+
 def valid_identifier(name: str) -> bool:
     return bool(name) and Sdf.Path.IsValidIdentifier(name)
