@@ -247,14 +247,22 @@ def _skeleton_of(stage: Usd.Stage, root: Usd.Prim, mesh: UsdGeom.Mesh, where: st
     return skel_prim
 
 
-def _pose_at_rest(points, ji, jw, rig: Rig) -> tuple:
+def _pose_at_rest(points, ji, jw, rig: Rig, where: str) -> tuple:
     """(points, rig) as UsdSkel shows them with no animation: skinned by the rest pose, which then
     becomes the bind pose. Untouched when the rest pose is the bind pose (up to float noise)."""
     from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 
+    for name, m in (("bindTransforms", rig.bind_transforms), ("restTransforms", rig.rest_transforms)):
+        bad = ~np.isfinite(m).all(axis=(1, 2))
+        if bad.any():
+            raise UsdFormatError(f"{where}: {name} of joint {rig.joint_paths[int(np.argmax(bad))]} is not finite")
     world = forward_kinematics(rig.rest_transforms, rig.parents)
     if np.abs(world - rig.bind_transforms).max() <= REST_POSE_TOLERANCE:
         return points, rig
+    det = np.linalg.det(rig.bind_transforms[:, :3, :3])
+    if not (np.abs(det) > 1e-12).all():
+        raise UsdFormatError(f"{where}: bindTransforms of joint {rig.joint_paths[int(np.argmin(np.abs(det)))]} "
+                             f"is singular, so its rest pose cannot skin the mesh")
     skinned = linear_blend_skinning(points, ji, jw, skinning_transforms(world, rig.bind_transforms))
     return skinned, Rig(rig.joint_paths, rig.parents, world, rig.rest_transforms)
 
@@ -307,7 +315,7 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     stage_io.check_affine(gb, f"{where}:{mesh.GetPath()}", "geomBindTransform")
     to_frame = frame if np.array_equal(gb, np.eye(4)) else gb @ frame
     points = stage_io.transform_points(points, to_frame)
-    points, rig = _pose_at_rest(points, ji, jw, rig)
+    points, rig = _pose_at_rest(points, ji, jw, rig, f"{where}:{skel_prim.GetPath()}")
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
     uvs = None
     if st and st.HasAuthoredValue():
