@@ -24,13 +24,14 @@ EXAMPLES = SAMPLE / "examples_female.usdc"
 BODY = "female_007"  # the body tools/make_blender_fixtures.py put in the variant asset
 
 
-def _usd_reference(path) -> np.ndarray:
-    """What usdview shows at rest, in metres Y-up, from UsdSkel and UsdGeom alone (not usdbody's maths)."""
+def _usd_reference(path, time=Usd.TimeCode.Default()) -> np.ndarray:
+    """What usdview shows (at rest, or at ``time`` of a bound animation), in metres Y-up, from UsdSkel
+    and UsdGeom alone (not usdbody's maths)."""
     stage = Usd.Stage.Open(str(path))
     mesh = next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and p.HasAPI(UsdSkel.BindingAPI))
     skel = UsdSkel.BindingAPI(mesh).GetSkeletonRel().GetTargets()[0]
-    skel_space = usd_skinned_points(stage, mesh.GetPath(), Usd.TimeCode.Default())
-    world = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(stage.GetPrimAtPath(skel)))
+    skel_space = usd_skinned_points(stage, mesh.GetPath(), time)
+    world = np.array(UsdGeom.XformCache(time).GetLocalToWorldTransform(stage.GetPrimAtPath(skel)))
     p = (skel_space @ world[:3, :3] + world[3, :3]) * UsdGeom.GetStageMetersPerUnit(stage)
     if UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z:
         p = np.stack([p[:, 0], p[:, 2], -p[:, 1]], axis=1)  # Z-up (x, y, z) is Y-up (x, z, -y)
@@ -120,12 +121,19 @@ def test_modify_exact_meets_its_tolerances(name, female_model_path, tmp_path, ca
         assert abs(got[p] - target) <= TOLERANCES[p], (p, got[p])
 
 
-def test_animate_a_blender_export(tmp_path, capsys):
-    # animate checks UsdSkel's skinning of its output against numpy's before writing (exit 1 if not).
-    out = tmp_path / "walk.usda"
-    assert main(["animate", str(FIXTURES / "template_default.usdc"), "--animation",
-                 str(SAMPLE / "motions" / "walk_procedural.usda"), "--out", str(out)]) == 0
+@pytest.mark.parametrize("export", ["default", "cm"])
+def test_animate_a_blender_export_plays_as_the_original(export, tmp_path, capsys):
+    # animate checks UsdSkel's skinning of its output against numpy's before writing (exit 1 if not);
+    # here UsdSkel poses both results, and the Blender file walks exactly as the original does.
+    walk = SAMPLE / "motions" / "walk_procedural.usda"
+    a, b = tmp_path / "orig.usda", tmp_path / "blender.usda"
+    assert main(["animate", str(TEMPLATE), "--animation", str(walk), "--out", str(a)]) == 0
+    assert main(["animate", str(FIXTURES / f"template_{export}.usdc"), "--animation", str(walk), "--out", str(b)]) == 0
     assert "UsdSkel vs numpy skinning" in capsys.readouterr().out
+    for t in (0.0, 10.0, 20.0):
+        pa, pb = _usd_reference(a, Usd.TimeCode(t)), _usd_reference(b, Usd.TimeCode(t))
+        assert np.abs(pa - skel_io.read_template(TEMPLATE).points).max() > 0.02  # it does move
+        np.testing.assert_allclose(pb, pa, rtol=0, atol=1e-4)
 
 
 def test_validate_finds_them_plausible(capsys):

@@ -98,6 +98,7 @@ def _posed(stage, root, time):
     from pxr import Usd, UsdSkel
 
     from ..errors import InputError
+    from ..usdio import stage as stage_io
     from ..usdio.animation import usd_skinned_points
 
     where = stage.GetRootLayer().identifier
@@ -124,7 +125,9 @@ def _posed(stage, root, time):
     mesh_path = binding.GetSkinningTargets()[0].GetPrim().GetPath()
     points = usd_skinned_points(stage, mesh_path, time)
     joints = np.array(query.ComputeJointSkelTransforms(time), dtype=np.float64).reshape(-1, 4, 4)[:, 3, :3]
-    return points, joints
+    # Skeleton space to metres Y-up through the Skeleton's world transform, as the rest shape is read.
+    frame = stage_io.local_to_internal(stage, binding.GetSkeleton().GetPrim(), where)
+    return stage_io.transform_points(points, frame), stage_io.transform_points(joints, frame)
 
 
 def _rigged_bodies(stage, path, args):
@@ -153,7 +156,6 @@ def _rigged_bodies(stage, path, args):
         selected = root.GetVariantSets().GetVariantSet(args.variant_set).GetVariantSelection()
         names = sorted(names, key=lambda n: (n != selected, n))
     chosen = [args.variant] if args.variant else (names or [None])
-    k = stage_io.stage_to_metres_yup(stage)
     param_attr = root.GetAttribute("usdBody:parameterNames")
     params = [str(p) for p in param_attr.Get()] if param_attr and param_attr.HasAuthoredValue() else []
     session = stage.GetSessionLayer()
@@ -167,7 +169,6 @@ def _rigged_bodies(stage, path, args):
             t = skel_io.template_from_prim(stage, root)
             if args.frame is not None:
                 pts, joints = _posed(stage, root, Usd.TimeCode(args.frame))
-                pts, joints = stage_io.points_to_internal(pts, k), stage_io.points_to_internal(joints, k)
             else:
                 # Rest shape where the skinning puts it: the mesh through its geomBindTransform.
                 gb = t.geom_bind_transform
