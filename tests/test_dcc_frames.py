@@ -300,3 +300,43 @@ def test_a_plain_mesh_prim_is_where_its_transforms_put_it(tmp_path, sample_templ
     stage.GetRootLayer().Save()
     got = load_bodies(tmp_path / "mesh.usda", template=sample_template, sex="female")[0]
     np.testing.assert_allclose(got.points, sample_template.points + [0.5, 0.0, -0.2], atol=1e-6)
+
+
+def _random_affine(rng, similarity: bool) -> np.ndarray:
+    m = _similarity(rng.uniform(-180, 180, 3), rng.uniform(0.3, 3.0), rng.normal(scale=2.0, size=3))
+    if not similarity:
+        m[:3, :3] = m[:3, :3] @ (np.eye(3) + rng.uniform(-0.3, 0.3, (3, 3)))  # shear and uneven scale
+    return m
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_random_layouts_read_as_usdskel_shows_them(seed, tiny_template, tmp_path):
+    """Random similarities on the SkelRoot's parent, the SkelRoot and the Skeleton, a random affine
+    geomBindTransform and Mesh transform, random units and up axis, and (every other case) a rest
+    pose apart from the bind pose: points and joints agree with UsdSkel + XformCache."""
+    from conftest import random_pose
+
+    rng = np.random.default_rng(seed)
+    t = tiny_template
+    if seed % 2:
+        t = t.replace(rig=type(t.rig)(t.rig.joint_paths, t.rig.parents, t.rig.bind_transforms,
+                                      random_pose(t.rig, rng, 0.5)))
+    mpu, up = float(rng.choice([0.01, 0.0254, 1.0, 3.7])), str(rng.choice(["y", "z"]))
+    path = _write_laid_out(t, tmp_path / "r.usda", parent=_random_affine(rng, True), root=_random_affine(rng, True),
+                           skel=_random_affine(rng, True), mesh=_random_affine(rng, False),
+                           geom_bind=_random_affine(rng, False), mpu=mpu, up=up)
+    stage = Usd.Stage.Open(str(path))
+    anna = stage.GetPrimAtPath("/World/Anna")
+    back = skel_io.template_from_prim(stage, anna)
+    np.testing.assert_allclose(back.points, _reference(path), rtol=0, atol=1e-5)
+    # Joints: UsdSkel's rest-pose skeleton-space transforms, through the Skeleton's world and units.
+    skel = UsdSkel.Skeleton(anna.GetChild("Skeleton"))
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(anna), Usd.TraverseInstanceProxies())
+    joints = np.array(cache.GetSkelQuery(skel).ComputeJointSkelTransforms(Usd.TimeCode.Default()))
+    w = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(skel.GetPrim())) @ _to_yup_m(mpu, up)
+    np.testing.assert_allclose(back.rig.bind_positions, joints[:, 3, :3] @ w[:3, :3] + w[3, :3], rtol=0, atol=1e-6)
+    # Joint axes: UsdSkel's, turned by the frame's rotation, and still rigid.
+    s = np.cbrt(np.linalg.det(w[:3, :3]))
+    np.testing.assert_allclose(back.rig.bind_transforms[:, :3, :3],
+                               np.linalg.inv(w[:3, :3] / s) @ joints[:, :3, :3] @ (w[:3, :3] / s), atol=1e-6)
