@@ -132,6 +132,54 @@ def body_from_provenance(
     return pts if full else pts[: source.base_mesh().n_body]
 
 
+class _Separation:
+    """Tells whether a body lies within MIN_SEPARATION (mean vertex distance) of an earlier one.
+
+    The exact test against every earlier body made the population quadratic in its size. Part
+    centroids give a lower bound on the mean distance (the mean of norms is at least the norm of
+    the mean, part by part), so only bodies the bound cannot rule out get the exact test, and
+    the decisions, hence the output, stay those of the exact test alone.
+    """
+
+    CELL = 0.08  # metres: the parts are the cells of a grid over the first body
+
+    def __init__(self, count: int, n_body: int):
+        self._count = 0
+        self._labels = None
+        self._centroids = None
+        self._n_body = n_body
+        self._capacity = count
+
+    def _part_centroids(self, body: np.ndarray) -> np.ndarray:
+        sums = np.zeros((self._n_parts, 3))
+        np.add.at(sums, self._labels, body)
+        return sums / self._sizes[:, None]
+
+    def too_close(self, points: np.ndarray, body: np.ndarray) -> bool:
+        """points : (count, n_body, 3), of which the first ``self._count`` are accepted; body : (n_body, 3)."""
+        if self._count == 0:
+            return False
+        c = self._part_centroids(body)
+        bound = np.linalg.norm(self._centroids[: self._count] - c, axis=2) @ self._share
+        # The bound is exact maths but rounded sums: keep a margin so no close body is skipped.
+        cand = np.flatnonzero(bound < MIN_SEPARATION * (1.0 + 1e-6) + 1e-12)
+        if not len(cand):
+            return False
+        return bool(np.linalg.norm(points[cand] - body, axis=2).mean(axis=1).min() < MIN_SEPARATION)
+
+    def accept(self, body: np.ndarray) -> None:
+        if self._labels is None:
+            cells = np.floor(body / self.CELL).astype(np.int64)
+            _, self._labels = np.unique(cells, axis=0, return_inverse=True)
+            self._labels = self._labels.ravel()
+            self._n_parts = int(self._labels.max()) + 1
+            self._sizes = np.bincount(self._labels, minlength=self._n_parts).astype(np.float64)
+            self._share = self._sizes / self._n_body
+            self._centroids = np.empty((self._capacity, self._n_parts, 3))
+        self._centroids[self._count] = self._part_centroids(body)
+        self._count += 1
+
+
 def sample_population(
     source: MakeHumanSource,
     count: int,
@@ -176,6 +224,7 @@ def sample_population(
     joints = np.empty((count, len(order), 3))
     provenance, names = [], []
     width = max(3, len(str(count - 1)))
+    separation = _Separation(count, n_body)
     for i in range(count):
         for _attempt in range(MAX_ATTEMPTS):
             # Each attempt draws afresh, so the sample stays a function of the seed alone.
@@ -189,7 +238,7 @@ def sample_population(
             stature = 100.0 * float(np.ptp(body[:, 1]))
             if not lo_cm <= stature <= hi_cm:
                 continue
-            if i and np.linalg.norm(points[:i] - body, axis=2).mean(axis=1).min() < MIN_SEPARATION:
+            if separation.too_close(points, body):
                 continue
             break
         else:
@@ -198,6 +247,7 @@ def sample_population(
                 f"(stature {lo_cm}-{hi_cm} cm, {MIN_SEPARATION * 1000:.0f} mm from the others)"
             )
         points[i] = body
+        separation.accept(body)
         joints[i] = evaluate_placements(spec, full, groups)[0][order]
         names.append(f"{sex}_{i:0{width}d}")
         provenance.append(
