@@ -158,6 +158,15 @@ def test_every_transform_usdskel_composes_and_the_mesh_transform_it_ignores(tmp_
     w = (np.diag([1.0, 1.2, 0.8, 1.0]) @ _similarity([0, 0, 0], 0.9, [0, 0.05, 0.3])
          @ _similarity([0, -25, 0], 1.1, [0, 0.1, 0]) @ _similarity([0, 30, 0], 1.0, [0.2, 0, 0]))
     np.testing.assert_allclose(back.points, sample_template.points @ w[:3, :3] + w[3, :3], atol=1e-6)
+    # UsdSkel.BakeSkinning writes the skinned points into the Mesh's own space (undoing its transform):
+    # through the Mesh's world transform they land where usdbody reads them.
+    stage = Usd.Stage.Open(str(path))
+    stage.SetEditTarget(stage.GetSessionLayer())
+    assert UsdSkel.BakeSkinning(UsdSkel.Root(stage.GetPrimAtPath("/World/Anna")), Gf.Interval(0, 0))
+    mesh = stage.GetPrimAtPath("/World/Anna/Body")
+    baked = np.array(UsdGeom.Mesh(mesh).GetPointsAttr().Get(0))
+    mw = np.array(UsdGeom.XformCache(0).GetLocalToWorldTransform(mesh))
+    np.testing.assert_allclose(back.points, baked @ mw[:3, :3] + mw[3, :3], rtol=0, atol=2e-6)
 
 
 def test_a_rest_pose_apart_from_the_bind_pose_reads_as_posed(tmp_path, sample_template):
