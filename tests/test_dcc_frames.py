@@ -349,3 +349,24 @@ def test_random_layouts_read_as_usdskel_shows_them(seed, tiny_template, tmp_path
     s = np.cbrt(np.linalg.det(w[:3, :3]))
     np.testing.assert_allclose(back.rig.bind_transforms[:, :3, :3],
                                np.linalg.inv(w[:3, :3] / s) @ joints[:, :3, :3] @ (w[:3, :3] / s), atol=1e-6)
+
+
+def test_a_maya_like_layout_measures_as_the_original(tmp_path, sample_template, capsys):
+    """mayaUSD's habit: centimetres, Y up, the mesh's points in its own space under a transformed
+    group, and geomBindTransform = the mesh's world matrix at bind (the Skeleton itself untransformed)."""
+    k = _to_yup_m(0.01, "y")
+    mesh_world = _similarity([0, 0, 0], 1.0, [0.0, 95.0, 0.0])  # the group lifts the mesh 95 cm
+    t = sample_template.replace(info={**dict(sample_template.info), "sex": "female"})
+    path = _write_laid_out(t, tmp_path / "maya.usda", mesh=mesh_world, geom_bind=mesh_world, mpu=0.01, up="y",
+                           file_frame=np.linalg.inv(k))  # points and skeleton in cm
+    # Mesh-space points: the group's lift taken out (geomBindTransform puts it back).
+    stage = Usd.Stage.Open(str(path))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Anna/Body"))
+    pts = np.array(mesh.GetPointsAttr().Get(), dtype=np.float64) - mesh_world[3, :3]
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
+    stage.GetRootLayer().Save()
+    back = skel_io.read_template(path)
+    np.testing.assert_allclose(back.points, _reference(path), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(back.points, sample_template.points, rtol=0, atol=1e-6)
+    got, ref = _measure(capsys, path), _measure(capsys, TEMPLATE, "--sex", "female")
+    assert got["fat_percent"] == pytest.approx(ref["fat_percent"], abs=1e-3)
