@@ -70,11 +70,22 @@ def run(args) -> int:
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
-    with Steps(7, "fit", enabled=True if args.progress else None) as steps:
+    with Steps(8, "fit", enabled=True if args.progress else None) as steps:
         steps.say("reading")
         template = skel_io.read_template(args.template)
         bodies = examples_io.read_examples(args.examples, template)
-        model.fit(template, bodies, progress=steps.say)
+        # The plausibility guard, before anything is fitted: each body's shape in space, then its
+        # measurements (measured once here and handed to the fit).
+        from ..anthropometry import measure
+        from ..plausibility import check_body, check_measurements
+
+        steps.say("checking the bodies")
+        for name, pts in zip(bodies.names, bodies.points):
+            check_body(pts, f"{args.examples}:{name}", reference=template.points)
+        measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                               bodies.sexes, names=bodies.names)
+        check_measurements(measurements, [f"{args.examples}:{n}" for n in bodies.names])
+        model.fit(template, bodies, measurements=measurements, progress=steps.say)
         steps.say("writing")
         write_model(model, template, args.template, out)
     seconds = time.perf_counter() - t0

@@ -79,7 +79,8 @@ def usd_skinned_points(stage: Usd.Stage, mesh_path, time=Usd.TimeCode.Default())
 def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float) -> np.ndarray:
     """The SkelRoot's skinned mesh posed at ``time`` by its bound SkelAnimation, as UsdSkel skins it.
 
-    Returns (n_vertices, 3) float64 in metres, Y up (the stage's metersPerUnit and upAxis applied).
+    Returns (n_vertices, 3) float64 in metres, Y up: skeleton space through the Skeleton's world
+    transform, then the stage's metersPerUnit and upAxis (as the rest shape is read).
     Raises UsdFormatError when the root has no skinned mesh or no joint animation to pose it.
     """
     import warnings
@@ -104,4 +105,5 @@ def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float) -> np.ndarray:
                       f"[{samples[0]:g}, {samples[-1]:g}]; USD holds the nearest sample")
     mesh_path = bindings[0].GetSkinningTargets()[0].GetPrim().GetPath()
     points = usd_skinned_points(stage, mesh_path, Usd.TimeCode(time))
-    return stage_io.points_to_internal(points, stage_io.stage_to_metres_yup(stage))
+    frame = stage_io.local_to_internal(stage, bindings[0].GetSkeleton().GetPrim(), where)
+    return stage_io.transform_points(points, frame)
