@@ -236,15 +236,16 @@ def test_what_happened_before_now_ends_in_a_refusal(tmp_path, sample_template, c
     out = tmp_path / "o.usdc"
     assert_cli_fails(["measure", cm, "--template", TEMPLATE, "--sex", "female"], None, capsys,
                      "anna.obj: is 165.9 m tall", "looks like centimetres: pass --mesh-scale 0.01")
-    assert_cli_fails(["import-meshes", "--template", TEMPLATE, cm, "--out", out], out, capsys,
+    assert_cli_fails(["import-meshes", "--template", TEMPLATE, cm, "--sex", "female", "--out", out], out, capsys,
                      "looks like centimetres: pass --scale 0.01")
     assert_cli_fails(["rig", cm, "--template", TEMPLATE, "--sex", "female", "--out", tmp_path / "r.usda"],
                      tmp_path / "r.usda", capsys, "looks like centimetres: pass --mesh-scale 0.01")
     assert_cli_fails(["measure", z_up, "--template", TEMPLATE, "--sex", "female"], None, capsys,
                      "the body lies along Z: pass --mesh-up z")
-    assert_cli_fails(["import-meshes", "--template", TEMPLATE, z_up, "--out", out], out, capsys,
+    assert_cli_fails(["import-meshes", "--template", TEMPLATE, z_up, "--sex", "female", "--out", out], out, capsys,
                      "the body lies along Z: pass --up z")
-    assert main(["import-meshes", "--template", str(TEMPLATE), str(cm), "--scale", "0.01", "--out", str(out)]) == 0
+    assert main(["import-meshes", "--template", str(TEMPLATE), str(cm), "--scale", "0.01", "--sex", "female",
+                 "--out", str(out)]) == 0
 
     big = skel_io.write_template(sample_template.replace(points=p * 100, info={"sex": "female"}), tmp_path / "cm.usda")
     assert_cli_fails(["measure", big], None, capsys, "cm.usda:/Template: is 165.9 m tall",

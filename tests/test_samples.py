@@ -80,6 +80,7 @@ def test_no_help_or_doc_points_at_shared():
     for name, p in sub.choices.items():
         text = p.format_help()
         assert "../shared" not in text and "shared/makehuman" not in text, name
+        assert "sample_assets/" not in text or name == "samples", name  # examples work from any folder
     assert "../shared" not in (REPO / "README.md").read_text()
     for p in list((REPO / "usdbody").rglob("*.py")) + list((REPO / "sample_assets").rglob("*.md")):
         assert "../shared" not in p.read_text(encoding="utf-8"), p

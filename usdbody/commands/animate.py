@@ -13,13 +13,13 @@ bound (weights 0). The SkelRoot's and the mesh's extents (per variant) become bo
 over the whole clip. The input asset is not changed. When the asset's SkelRoot has variant sets,
 --variant-set must name the one holding the body shapes.
 
-Shipped motions: sample_assets/motions/tpose.usda (the rig's MPFB2 T-pose, one frame) and
-sample_assets/motions/walk_procedural.usda (a procedural walk loop, not motion capture).
+Shipped motions, by sample name (`usdbody samples` prints their paths): tpose (the rig's MPFB2
+T-pose, one frame) and walk (a procedural walk loop, not motion capture).
 
 examples:
-  usdbody animate person.usda --animation sample_assets/motions/walk_procedural.usda --out person_walk.usda
+  usdbody animate person.usda --animation walk --out person_walk.usda
   usdbody animate person.usda --animation clip.bvh --bvh-scale 0.01 \\
-      --reference-pose sample_assets/makehuman/poses/game_engine_fk/t-pose.json --out person_clip.usda"""
+      --reference-pose "$(usdbody samples makehuman)/poses/game_engine_fk/t-pose.json" --out person_clip.usda"""
 
 
 def add_arguments(p):

@@ -18,8 +18,7 @@ whose slopes would otherwise absorb the sample's correlations; with several para
 regression separates them anyway, and strongly unequal weights add variance (see the README).
 
 example:
-  usdbody fit --template sample_assets/template.usda --examples sample_assets/examples_female.usdc \\
-      --out female_model.usdc
+  usdbody fit --template template --examples examples_female --out female_model.usdc
   usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc"""
 
 

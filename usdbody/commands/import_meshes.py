@@ -10,7 +10,7 @@ Each body is named after its file, without the extension. Mesh files do not reco
 --sex is required (import each sex into its own set); the set records it per body.
 
 example:
-  usdbody import-meshes --template sample_assets/template.usda scans/*.obj --sex female --out scans.usdc"""
+  usdbody import-meshes --template template scans/*.obj --sex female --out scans.usdc"""
 
 
 def add_arguments(p):

@@ -14,7 +14,7 @@ with variants (its selected variant, --variant NAME, or --all-variants), or an O
 template order (with --template).
 
 examples:
-  usdbody measure sample_assets/examples_female.usdc --body female_000
+  usdbody measure examples_female --body female_000
   usdbody measure person_variants.usda --all-variants --json"""
 
 

@@ -20,7 +20,7 @@ BODY is a rigged asset (from `usdbody rig`), a correspondence set entry (--body 
 OBJ/PLY in template order; a body that is not rigged is rigged first.
 
 example:
-  usdbody modify female_model.usdc sample_assets/examples_female.usdc --body female_007 \\
+  usdbody modify female_model.usdc examples_female --body female_007 \\
       --variant heavy:fat_percent=38 --variant slim:fat_percent=22 \\
       --variant tall:stature_cm=175 --exact --out female_007_shapes.usda"""
 

@@ -20,7 +20,7 @@ dots: the set records no joint hierarchy).
 examples:
   usdbody preview female_007_shapes.usda --out shapes.png
   usdbody preview female_007_walk.usda --variant heavy --frame 12 --joints --out heavy_12.png
-  usdbody preview sample_assets/examples_female.usdc --body female_007 --out female_007.png"""
+  usdbody preview examples_female --body female_007 --out female_007.png"""
 
 MAX_SET_BODIES = 12  # of a correspondence set, so a preview of 60 bodies stays legible
 SHORT_LABELS = {"fat_percent": ("fat", "%", 1), "hip_waist_ratio": ("hwr", "", 2), "stature_cm": ("", "cm", 1)}

@@ -10,8 +10,7 @@ by the template's joint regressor (or the skinning fit) with the template's orie
 scale, and the skin weights carried over (the rebinding of the paper's Appendix A).
 
 example:
-  usdbody rig sample_assets/examples_female.usdc --body female_007 \\
-      --template sample_assets/template.usda --out female_007.usda"""
+  usdbody rig examples_female --body female_007 --template template --out female_007.usda"""
 
 
 def add_arguments(p):
