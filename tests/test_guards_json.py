@@ -285,3 +285,16 @@ def test_table_columns_have_one_precision():
                         ["name", "hip_waist_ratio", "fat_percent"])
     rows = [ln.split() for ln in text.splitlines()[2:]]
     assert rows == [["a", "1.200", "8.5"], ["b", "1.457", "22.3"]]
+
+
+def test_progress_goes_to_stderr_only(tmp_path, capsys):
+    """fit --progress draws its steps on stderr (tqdm); stdout is the same as without it."""
+    base = ["fit", "--template", "template", "--examples", "examples_female", "--json"]
+    assert main(base + ["--out", str(tmp_path / "a.usdc")]) == 0
+    quiet = capsys.readouterr()
+    assert main(base + ["--progress", "--out", str(tmp_path / "b.usdc")]) == 0
+    loud = capsys.readouterr()
+    assert "fit: regressing" in loud.err and "fit: regressing" not in quiet.err
+    strip = lambda doc: {k: v for k, v in json.loads(doc).items() if k not in ("out", "seconds")}  # noqa: E731
+    assert strip(loud.out) == strip(quiet.out)
+    assert (tmp_path / "a.usdc").read_bytes() == (tmp_path / "b.usdc").read_bytes()
