@@ -63,3 +63,36 @@ def test_variant_and_errors(tmp_path, capsys, walked):
                      None, capsys, ".obj or .ply")
     assert_cli_fails(["export-mesh", "examples_female", "--out", tmp_path / "x.obj"], tmp_path / "x.obj", capsys,
                      "pick one with --body")
+
+
+def test_a_variant_rest_and_posed(tmp_path, female_model_path, sample_template):
+    """--variant picks the variant's own rest shape; with --posed, its own skeleton drives the skin."""
+    from pxr import Usd, UsdSkel
+
+    from usdbody.meshfiles import read_mesh_points
+    from usdbody.skinning import skin_pose
+    from usdbody.usdio.bodies import read_variant
+
+    shapes, walk = tmp_path / "s.usda", tmp_path / "w.usda"
+    assert main(["modify", str(female_model_path), "examples_female", "--body", "female_007",
+                 "--variant", "tall:stature_cm=164", "--out", str(shapes)]) == 0
+    assert main(["animate", str(shapes), "--animation", "walk", "--out", str(walk)]) == 0
+    stage = Usd.Stage.Open(str(shapes))
+    tall = read_variant(stage, stage.GetDefaultPrim(), "tall")
+    rest = tmp_path / "tall.ply"
+    assert main(["export-mesh", str(shapes), "--variant", "tall", "--out", str(rest)]) == 0
+    np.testing.assert_allclose(read_mesh_points(rest, sample_template), tall.points, atol=1e-6)
+    posed = tmp_path / "tall_6.obj"
+    assert main(["export-mesh", str(walk), "--variant", "tall", "--posed", "6", "--out", str(posed)]) == 0
+    wstage = Usd.Stage.Open(str(walk))
+    root = wstage.GetDefaultPrim()
+    with Usd.EditContext(wstage, wstage.GetSessionLayer()):
+        root.GetVariantSets().GetVariantSet("bodyShape").SetVariantSelection("tall")
+    skel = UsdSkel.Skeleton(wstage.GetPrimAtPath(root.GetPath().AppendChild("Skeleton")))
+    anim = UsdSkel.Animation(wstage.GetPrimAtPath(UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel()
+                                                  .GetTargets()[0]))
+    order = [str(j) for j in anim.GetJointsAttr().Get()]
+    local = np.array(anim.GetTransforms(Usd.TimeCode(6)), dtype=np.float64).reshape(-1, 4, 4)
+    local = local[[order.index(j) for j in tall.rig.joint_paths]]
+    expected = skin_pose(tall, local)
+    assert np.abs(read_mesh_points(posed, sample_template) - expected).max() < 2e-5
