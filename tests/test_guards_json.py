@@ -298,3 +298,14 @@ def test_progress_goes_to_stderr_only(tmp_path, capsys):
     strip = lambda doc: {k: v for k, v in json.loads(doc).items() if k not in ("out", "seconds")}  # noqa: E731
     assert strip(loud.out) == strip(quiet.out)
     assert (tmp_path / "a.usdc").read_bytes() == (tmp_path / "b.usdc").read_bytes()
+
+
+def test_import_makehuman_shows_progress_on_stderr(tmp_path, capsys):
+    a, b = tmp_path / "a.usda", tmp_path / "b.usda"
+    assert main(["import-makehuman", "--no-regressor", "--out", str(a)]) == 0
+    quiet = capsys.readouterr()
+    assert main(["import-makehuman", "--no-regressor", "--progress", "--out", str(b)]) == 0
+    loud = capsys.readouterr()
+    for step in ("reading the MakeHuman assets", "building the template (rig game_engine)", "writing b.usda"):
+        assert f"import-makehuman: {step}" in loud.err and step not in quiet.err
+    assert a.read_bytes() == b.read_bytes()
