@@ -11,11 +11,9 @@ from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, QhullError
-
 from .errors import InputError, ParameterError, TopologyError
+from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
+from .sections import band_for, heights, polygon_hulls, qhull_hulls, section_points
 from .types import SEXES
 
 MEASUREMENT_FIELDS = (
@@ -33,7 +31,6 @@ MEASUREMENT_FIELDS = (
 )
 GIRTH_NAMES = ("neck", "waist", "abdomen", "hip", "chest", "thigh", "upper_arm", "calf")
 LANDMARKS_FORMAT = "usdbody.landmarks/1"
-UP = np.array([0.0, 1.0, 0.0])
 _CM_PER_INCH = 2.54
 # A cross-section whose hull encloses less than this (m^2) cannot be a body part.
 _MIN_SECTION_AREA = 1e-8
@@ -209,10 +206,16 @@ class Landmarks:
         return cls.from_dict(d)
 
 
+_DEFAULT_LANDMARKS = None
+
+
 def load_landmarks(path=None) -> Landmarks:
     """Landmarks from a JSON file; default: the package's data/landmarks.json (MakeHuman HM08 body)."""
+    global _DEFAULT_LANDMARKS
     if path is None:
-        text = resources.files("usdbody").joinpath("data/landmarks.json").read_text()
+        if _DEFAULT_LANDMARKS is None:  # Landmarks are immutable: parse the package's once
+            _DEFAULT_LANDMARKS = Landmarks.from_json(resources.files("usdbody").joinpath("data/landmarks.json").read_text())
+        return _DEFAULT_LANDMARKS
     else:
         try:
             text = Path(path).read_text()
@@ -222,60 +225,6 @@ def load_landmarks(path=None) -> Landmarks:
 
 
 # ----------------------------------------------------------------------------- mesh cutting
-
-
-class _RegionMesh:
-    """The polygons of one vertex region, as edge and corner arrays ready for cutting.
-
-    edge_a, edge_b : (n_edges,) int64 endpoint vertex indices
-    corner_edge : (n_corners,) int64 local edge of each polygon corner, corners grouped by polygon
-    """
-
-    def __init__(self, counts, indices, region):
-        counts = np.asarray(counts, np.int64)
-        indices = np.asarray(indices, np.int64)
-        face = np.repeat(np.arange(counts.size), counts)
-        start = np.cumsum(counts) - counts
-        nxt = np.arange(indices.size) + 1
-        ends = start + counts  # a polygon's last corner closes onto its first
-        nxt[ends - 1] = start
-        a, b = indices, indices[nxt]
-        if region is not None:
-            inside = np.zeros(int(indices.max()) + 1, bool)
-            inside[region[region <= indices.max()]] = True
-            keep_face = np.ones(counts.size, bool)
-            np.logical_and.at(keep_face, face, inside[indices])
-            keep = keep_face[face]
-            a, b = a[keep], b[keep]
-        key = np.minimum(a, b) * (int(indices.max()) + 1) + np.maximum(a, b)
-        uniq, self.corner_edge = np.unique(key, return_inverse=True)
-        n = int(indices.max()) + 1
-        self.edge_a, self.edge_b = uniq // n, uniq % n
-        self.corner_edge = self.corner_edge.reshape(-1)
-
-
-_MESH_CACHE: dict = {}
-
-
-def _region_mesh(counts, indices, region) -> _RegionMesh:
-    counts = np.ascontiguousarray(counts, np.int64)
-    indices = np.ascontiguousarray(indices, np.int64)
-    reg = None if region is None else np.ascontiguousarray(region, np.int64)
-    key = (hash(counts.tobytes()), hash(indices.tobytes()), None if reg is None else hash(reg.tobytes()))
-    mesh = _MESH_CACHE.get(key)
-    if mesh is None:
-        if len(_MESH_CACHE) > 64:
-            _MESH_CACHE.clear()
-        mesh = _MESH_CACHE[key] = _RegionMesh(counts, indices, reg)
-    return mesh
-
-
-def _plane_basis(normals):
-    """normals (B, 3) unit -> u, v (B, 3) unit, completing a right-handed frame (u, v, n)."""
-    ref = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
-    u = np.cross(normals, ref)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    return u, np.cross(normals, u)
 
 
 @dataclass(frozen=True)
@@ -290,93 +239,17 @@ class _Sections:
 
 
 def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
-    """Convex hulls of plane sections of many bodies at many levels.
+    """Convex hulls (qhull's) of plane sections of many bodies at many levels.
 
     points : (B, n_vertices, 3); normals : (B, 3) unit; levels : (B, K) plane offsets along the normal;
     seeds : (B, K, 3) a point in each plane, inside (or nearest to) the loop the tape goes around.
     With select_all the hull spans every loop of the section instead.
     """
-    n_b, n_k = levels.shape
-    if np.all(normals == UP):
-        h = points[:, :, 1]
-    else:
-        h = np.einsum("bvc,bc->bv", points, normals)  # (B, n_vertices)
-    ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
-    # Only edges spanning some body's range of levels can cross a plane; cutting just those
-    # keeps the (B, E, K) work proportional to the band being searched, not the region.
-    lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
-    cand = np.nonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))[0]
-    remap = np.full(mesh.edge_a.size, -1, np.int64)
-    remap[cand] = np.arange(cand.size)
-    corner_edge = remap[mesh.corner_edge]
-    corner_edge = corner_edge[corner_edge >= 0]  # still grouped by polygon, in polygon order
-    ha, hb = ha[:, cand], hb[:, cand]
-    pa, pb = points[:, mesh.edge_a[cand]], points[:, mesh.edge_b[cand]]  # (B, E, 3)
-    above_a = ha[:, :, None] >= levels[:, None, :]
-    cross = above_a != (hb[:, :, None] >= levels[:, None, :])  # (B, E, K)
-    b_i, e_i, k_i = np.nonzero(cross)
-    node_of = np.full(cross.shape, -1, np.int64)
-    node_of[b_i, e_i, k_i] = np.arange(b_i.size)
-    t = (levels[b_i, k_i] - ha[b_i, e_i]) / (hb[b_i, e_i] - ha[b_i, e_i])
-    xyz = pa[b_i, e_i] + t[:, None] * (pb[b_i, e_i] - pa[b_i, e_i])
-    u_ax, v_ax = _plane_basis(normals)
-    rel = xyz - seeds[b_i, k_i]
-    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[b_i]), np.einsum("nc,nc->n", rel, v_ax[b_i])], 1)
-    group = b_i * n_k + k_i
-    n_groups = n_b * n_k
-
-    group_open = np.zeros(n_groups, bool)
-    if select_all:
-        chosen = np.ones(b_i.size, bool)
-    else:
-        # A closed polygon crosses a plane an even number of times, so consecutive crossing
-        # corners of one polygon, in (body, level, corner) order, pair up into section segments.
-        cb, ck, cc = np.nonzero(cross[:, corner_edge, :].transpose(0, 2, 1))
-        nodes = node_of[cb, corner_edge[cc], ck]
-        s0, s1 = nodes[0::2], nodes[1::2]
-        n_nodes = b_i.size
-        graph = coo_matrix((np.ones(s0.size, np.int8), (s0, s1)), shape=(n_nodes, n_nodes))
-        n_comp, label = connected_components(graph, directed=False)
-        # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
-        u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
-        straddle = (v0 > 0) != (v1 > 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
-        hits = np.bincount(label[s0], weights=(straddle & (u_hit > 0)), minlength=n_comp)
-        outside = (np.round(hits).astype(np.int64) % 2) == 0
-        dist = np.full(n_comp, np.inf)
-        np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
-        comp_group = np.zeros(n_comp, np.int64)
-        comp_group[label] = group
-        order = np.lexsort((dist, outside, comp_group))
-        first = np.ones(order.size, bool)
-        first[1:] = comp_group[order[1:]] != comp_group[order[:-1]]
-        picked = np.zeros(n_comp, bool)
-        picked[order[first]] = True
-        chosen = picked[label]
-        # Inside the region every crossed edge joins two segments; a chain end means the loop
-        # runs into polygons outside the region.
-        degree = np.bincount(s0, minlength=n_nodes) + np.bincount(s1, minlength=n_nodes)
-        comp_open = np.zeros(n_comp, bool)
-        comp_open[label[degree == 1]] = True
-        group_open[comp_group[picked]] = comp_open[picked]
-
-    perimeter = np.zeros(n_groups)
-    area = np.zeros(n_groups)
-    n_points = np.bincount(group[chosen], minlength=n_groups)
-    order = np.argsort(group[chosen], kind="stable")
-    sel_uv = uv[chosen][order]
-    bounds = np.concatenate([[0], np.cumsum(n_points)])
-    for g in np.nonzero(n_points >= 3)[0]:
-        pts = sel_uv[bounds[g] : bounds[g + 1]]
-        try:
-            hull = ConvexHull(pts)
-        except QhullError:
-            continue  # collinear or coincident points: a section of zero area
-        perimeter[g], area[g] = hull.area, hull.volume  # in 2-D qhull's "area" is the perimeter
-    shape = (n_b, n_k)
-    return _Sections(perimeter.reshape(shape), area.reshape(shape), n_points.reshape(shape),
-                     group_open.reshape(shape))
+    sp = section_points(points, mesh, normals, levels, seeds, select_all)
+    perimeter, area = qhull_hulls(sp, np.arange(sp.open.size))
+    shape = levels.shape
+    return _Sections(perimeter.reshape(shape), area.reshape(shape), sp.n_points.reshape(shape),
+                     sp.open.reshape(shape))
 
 
 def girth(points, counts, indices, plane_point, plane_normal, region=None, seed=None) -> float:
@@ -578,47 +451,147 @@ def _girth_planes(points, lm: GirthLandmark):
     return normals, levels, seeds
 
 
-def _measure_girth(points, counts, indices, lm: GirthLandmark, regions, names) -> np.ndarray:
-    """(B,) girth in metres of one landmark on every body."""
+def _landmark_key(lm: GirthLandmark):
+    """What places a landmark's planes, as a hashable key (a landmark's band depends on it)."""
+    return (lm.region, lm.from_vertices.tobytes(), lm.to_vertices.tobytes(), lm.fractions, int(lm.samples),
+            lm.normal_from.tobytes(), lm.normal_to.tobytes())
+
+
+def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0) -> np.ndarray:
+    """(B,) girth in metres of one landmark on every body; ``first`` numbers the bodies in messages."""
     normals, levels, seeds = _girth_planes(points, lm)
     if not np.all(np.isfinite(normals)):
         i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
-        raise InputError(f"body {names[i]!r}: the {lm.name} plane's normal vertices coincide; "
+        raise InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices coincide; "
                          f"expected two distinct vertex sets along the part")
-    mesh = _region_mesh(counts, indices, regions[lm.region])
-    sec = _cut(points, mesh, normals, levels, seeds)
-    bad = sec.area < _MIN_SECTION_AREA
+    mesh = topology.region(lm.region, regions[lm.region])
+    h = heights(points, normals)
+    band = band_for(mesh, _landmark_key(lm), h, levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True))
+    sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
+    # numpy's hulls rank the levels; qhull gives the figures that decide (those near the area
+    # limit, the picked level and any level within rounding of it), so the results are qhull's.
+    perimeter, area = polygon_hulls(sp)
+    exact = np.zeros(perimeter.size, bool)
+    near = np.flatnonzero(area < 2 * _MIN_SECTION_AREA)
+    if near.size:
+        perimeter[near], area[near] = qhull_hulls(sp, near)
+        exact[near] = True
+    shape = levels.shape
+    bad = area.reshape(shape) < _MIN_SECTION_AREA
     if bad.any():
         i, k = (int(x[0]) for x in np.nonzero(bad))
         raise InputError(
-            f"body {names[i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
-            f"{int(sec.n_points[i, k])} points) encloses {sec.area[i, k]:.3g} m^2; expected a closed "
-            f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
+            f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
+            f"{int(sp.n_points[i * shape[1] + k])} points) encloses {area[i * shape[1] + k]:.3g} m^2; expected "
+            f"a closed section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
         )
     # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
     # of this part; they count only when no level of the search is closed.
-    usable = ~sec.open | ~np.any(~sec.open, axis=1, keepdims=True)
-    if lm.pick == "min":
-        return np.where(usable, sec.perimeter, np.inf).min(axis=1)
-    return np.where(usable, sec.perimeter, -np.inf).max(axis=1)
+    is_open = sp.open.reshape(shape)
+    usable = (~is_open | ~np.any(~is_open, axis=1, keepdims=True)).reshape(-1)
+    sign = 1.0 if lm.pick == "min" else -1.0
+    score = np.where(usable, sign * perimeter, np.inf).reshape(shape)
+    best = score.min(axis=1, keepdims=True)
+    contenders = usable & ((score - best) <= 1e-9 * np.abs(best)).reshape(-1)
+    refine = np.flatnonzero(contenders & ~exact)
+    if refine.size:
+        approx = perimeter[refine]
+        perimeter[refine] = qhull_hulls(sp, refine)[0]
+        if np.any(np.abs(perimeter[refine] - approx) > 1e-10 * np.abs(approx)):
+            # The numpy hull disagrees with qhull (never seen): rank every level by qhull's figure.
+            perimeter = qhull_hulls(sp, np.arange(perimeter.size))[0]
+            contenders = usable
+        score = np.where(contenders, sign * perimeter, np.inf).reshape(shape)
+    return sign * score.min(axis=1)
 
 
-def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=None) -> Measurements:
+class _Topology:
+    """Checked polygon arrays of one template topology and the region meshes cut from them."""
+
+    def __init__(self, counts, indices):
+        self.counts, self.indices = counts, indices
+        self._meshes = {}
+
+    def region(self, name, vertices):
+        key = (name, vertices.tobytes())
+        mesh = self._meshes.get(key)
+        if mesh is None:
+            mesh = self._meshes[key] = _region_mesh(self.counts, self.indices, vertices)
+        return mesh
+
+
+_TOPOLOGIES: dict = {}
+
+
+def _frozen_array(a) -> bool:
+    return isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
+
+
+def _topology(faces_counts, faces_indices, n_vertices) -> _Topology:
+    """The checked topology, cached per pair of arrays when both are read-only and own their data
+    (a Template's are), so measuring one body at a time does not re-hash the faces each time."""
+    key = (id(faces_counts), id(faces_indices), int(n_vertices))
+    hit = _TOPOLOGIES.get(key)
+    if hit is not None and hit[0] is faces_counts and hit[1] is faces_indices and \
+            _frozen_array(faces_counts) and _frozen_array(faces_indices):
+        return hit[2]
+    topo = _Topology(*_check_faces(faces_counts, faces_indices, n_vertices))
+    if _frozen_array(faces_counts) and _frozen_array(faces_indices):
+        if len(_TOPOLOGIES) > 16:
+            _TOPOLOGIES.clear()
+        _TOPOLOGIES[key] = (faces_counts, faces_indices, topo)
+    return topo
+
+
+CHUNK = 64  # bodies measured together: enough to vectorise, small enough to stay in cache
+
+# The girths each derived field needs (fat % by sex).
+_NEEDS = {"hip_waist_ratio": ("hip", "waist"), "fat_percent/female": ("neck", "waist", "hip"),
+          "fat_percent/male": ("neck", "abdomen")}
+
+
+def _girths_for(fields, sexes) -> tuple:
+    """The girth names (in GIRTH_NAMES order) that ``fields`` need for bodies of these sexes."""
+    need = set()
+    for f in fields:
+        if f not in MEASUREMENT_FIELDS:
+            raise ParameterError(f"measure: field {f!r} is unknown; fields: {', '.join(MEASUREMENT_FIELDS)}")
+        if f == "fat_percent":
+            for s in set(sexes):
+                need.update(_NEEDS[f"fat_percent/{s}"])
+        elif f in _NEEDS:
+            need.update(_NEEDS[f])
+        elif f != "stature_cm":
+            need.add(f[: -len("_cm")])
+    return tuple(g for g in GIRTH_NAMES if g in need)
+
+
+def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=None, fields=None) -> Measurements:
     """Measure bodies in the template's topology and dress pose.
 
     points : (n_bodies, n_vertices, 3) or (n_vertices, 3) float, metres, +Y up;
     faces_counts : (n_faces,) polygon sizes; faces_indices : (sum(faces_counts),) vertex ids;
     sexes : "female"/"male" or a sequence of n_bodies of them (picks the Hodgdon equation);
-    landmarks : Landmarks, default load_landmarks(); names : optional sequence of n_bodies str.
+    landmarks : Landmarks, default load_landmarks(); names : optional sequence of n_bodies str;
+    fields : optional subset of MEASUREMENT_FIELDS to measure (the girths they need are measured,
+    every other field is NaN); default all.
     """
     lm = load_landmarks() if landmarks is None else landmarks
     pts, names = _check_bodies(points, lm.n_vertices, names)
     sexes = _check_sexes(sexes, names)
-    counts, indices = _check_faces(faces_counts, faces_indices, lm.n_vertices)
-    cm = {f"{g}_cm": 100.0 * _measure_girth(pts, counts, indices, lm.girths[g], lm.regions, names)
-          for g in GIRTH_NAMES}
+    topology = _topology(faces_counts, faces_indices, lm.n_vertices)
+    wanted = GIRTH_NAMES if fields is None else _girths_for(fields, sexes)
+    n = len(names)
+    cm = {f"{g}_cm": np.full(n, np.nan) for g in GIRTH_NAMES}
+    for g in wanted:
+        for c in range(0, n, CHUNK):
+            cm[f"{g}_cm"][c : c + CHUNK] = 100.0 * _measure_girth(pts[c : c + CHUNK], topology, lm.girths[g],
+                                                                lm.regions, names, first=c)
     stature = 100.0 * (pts[:, :, 1].max(axis=1) - pts[:, :, 1].min(axis=1))
-    fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"],
-                              names=names)
+    if fields is None or "fat_percent" in fields:
+        fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"],
+                                  names=names)
+    else:
+        fat = np.full(n, np.nan)
     return Measurements(names, sexes, stature_cm=stature, hip_waist_ratio=cm["hip_cm"] / cm["waist_cm"],
                         fat_percent=fat, **cm)

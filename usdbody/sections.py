@@ -1,0 +1,376 @@
+"""Plane sections of a mesh region: edge tables, cutting many bodies at many levels, the tape's loop, hulls.
+
+The measuring code (:mod:`usdbody.anthropometry`) calls :func:`section_points` for the points of
+every section and then takes convex hulls: :func:`polygon_hulls` (numpy, every section at once) to
+rank the levels of a search, and :func:`qhull_hulls` (scipy's qhull, one section at a time) for the
+figures it reports, so those stay qhull's to the last bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+UP = np.array([0.0, 1.0, 0.0])
+BAND_MARGIN = 0.03  # metres: how far from a landmark's planes a band's boundary vertices stay
+
+
+class RegionMesh:
+    """The polygons of one vertex region, as edge and corner arrays ready for cutting.
+
+    edge_a, edge_b : (n_edges,) int64 endpoint vertex indices
+    corner_edge : (n_corners,) int64 local edge of each polygon corner, corners grouped by polygon
+    vertices : (k,) int64 sorted vertices of the kept polygons
+    bands : {key: Band}, filled by :func:`band_for`
+    """
+
+    def __init__(self, counts, indices, region):
+        counts = np.asarray(counts, np.int64)
+        indices = np.asarray(indices, np.int64)
+        face = np.repeat(np.arange(counts.size), counts)
+        start = np.cumsum(counts) - counts
+        nxt = np.arange(indices.size) + 1
+        ends = start + counts  # a polygon's last corner closes onto its first
+        nxt[ends - 1] = start
+        a, b = indices, indices[nxt]
+        if region is not None:
+            inside = np.zeros(int(indices.max()) + 1, bool)
+            inside[region[region <= indices.max()]] = True
+            keep_face = np.ones(counts.size, bool)
+            np.logical_and.at(keep_face, face, inside[indices])
+            keep = keep_face[face]
+            a, b = a[keep], b[keep]
+        key = np.minimum(a, b) * (int(indices.max()) + 1) + np.maximum(a, b)
+        uniq, self.corner_edge = np.unique(key, return_inverse=True)
+        n = int(indices.max()) + 1
+        self.edge_a, self.edge_b = uniq // n, uniq % n
+        self.corner_edge = self.corner_edge.reshape(-1)
+        self.vertices = np.union1d(self.edge_a, self.edge_b)
+        self.bands: dict = {}
+
+
+_MESH_CACHE: dict = {}
+
+
+def region_mesh(counts, indices, region) -> RegionMesh:
+    """The cached RegionMesh of polygons (counts, indices) restricted to ``region`` (or all)."""
+    counts = np.ascontiguousarray(counts, np.int64)
+    indices = np.ascontiguousarray(indices, np.int64)
+    reg = None if region is None else np.ascontiguousarray(region, np.int64)
+    key = (hash(counts.tobytes()), hash(indices.tobytes()), None if reg is None else hash(reg.tobytes()))
+    mesh = _MESH_CACHE.get(key)
+    if mesh is None:
+        if len(_MESH_CACHE) > 64:
+            _MESH_CACHE.clear()
+        mesh = _MESH_CACHE[key] = RegionMesh(counts, indices, reg)
+    return mesh
+
+
+def plane_basis(normals):
+    """normals (B, 3) unit -> u, v (B, 3) unit, completing a right-handed frame (u, v, n)."""
+    ref = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+    u = _cross(normals, ref)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, _cross(normals, u)
+
+
+def _cross(a, b):
+    """(B, 3) x (B, 3): np.cross's own products and differences, without its axis handling."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
+def heights(points, normals):
+    """(B, n_vertices) offsets of every vertex along its body's plane normal (B, 3)."""
+    if np.all(normals == UP):
+        return points[:, :, 1]
+    return np.einsum("bvc,bc->bv", points, normals)
+
+
+class Band:
+    """The edges a landmark's planes can cross, as a superset that a body can cheaply confirm.
+
+    Built from some bodies' vertex heights: vertices at least ``margin`` above every plane are
+    *upper*, at least ``margin`` below every plane *lower*. Every edge with both ends upper or
+    both ends lower is left out. A body whose upper vertices all lie at or above its highest
+    plane and whose lower vertices all lie below its lowest plane cannot have a crossing among
+    the left-out edges, so cutting the band's edges finds every crossing the full region has.
+
+    edges : (k,) int64 sorted local edge ids; corners : _EdgeCorners of those edges;
+    upper, lower : vertex ids.
+    """
+
+    def __init__(self, mesh: RegionMesh, h, lo, hi, margin=BAND_MARGIN):
+        hv = h[:, mesh.vertices]
+        up = np.zeros(int(mesh.vertices.max()) + 1, bool)
+        down = np.zeros_like(up)
+        up[mesh.vertices] = np.all(hv >= hi + margin, axis=0)
+        down[mesh.vertices] = np.all(hv < lo - margin, axis=0)
+        a, b = mesh.edge_a, mesh.edge_b
+        self.edges = np.flatnonzero(~((up[a] & up[b]) | (down[a] & down[b])))
+        remap = np.full(a.size, -1, np.int64)
+        remap[self.edges] = np.arange(self.edges.size)
+        ce = remap[mesh.corner_edge]
+        self.corners = _EdgeCorners(ce[ce >= 0], self.edges.size)
+        self.upper = np.flatnonzero(up)
+        self.lower = np.flatnonzero(down)
+
+    def holds(self, h, lo, hi) -> bool:
+        """h (B, n_vertices), lo, hi (B, 1): does every body keep its crossings inside the band?"""
+        if self.upper.size and not np.all(h[:, self.upper].min(axis=1) >= hi[:, 0]):
+            return False
+        return not (self.lower.size and not np.all(h[:, self.lower].max(axis=1) < lo[:, 0]))
+
+
+def band_for(mesh: RegionMesh, key, h, lo, hi):
+    """A Band of ``mesh`` (cached under ``key``) that holds for these bodies, or None.
+
+    None means: cut the full region this time. The band is then rebuilt from these bodies, so a
+    run of similar bodies (the variants of one person, a population) reuses it.
+    """
+    band = mesh.bands.get(key)
+    if band is not None and band.holds(h, lo, hi):
+        return band
+    if len(mesh.bands) > 64:
+        mesh.bands.clear()
+    mesh.bands[key] = Band(mesh, h, lo, hi)
+    return None
+
+
+@dataclass(frozen=True)
+class SectionPoints:
+    """The points each hull is taken over, grouped by section (body b, level k) -> group b*K + k.
+
+    uv : (n, 2) in-plane coordinates (u, v of :func:`plane_basis`) relative to the seed, grouped
+    by section, within a group in crossing order; bounds : (n_groups + 1,) group g is
+    uv[bounds[g]:bounds[g + 1]]; open : (n_groups,) bool, the kept loop ends at the region's
+    boundary (the plane meets an excluded part).
+    """
+
+    uv: np.ndarray
+    bounds: np.ndarray
+    open: np.ndarray
+
+    @property
+    def n_points(self) -> np.ndarray:
+        return np.diff(self.bounds)
+
+
+def section_points(points, mesh: RegionMesh, normals, levels, seeds, select_all=False, h=None,
+                   band: Band | None = None) -> SectionPoints:
+    """The section points of many bodies at many levels.
+
+    points : (B, n_vertices, 3); normals : (B, 3) unit; levels : (B, K) plane offsets along the normal;
+    seeds : (B, K, 3) a point in each plane, inside (or nearest to) the loop the tape goes around.
+    With select_all every loop of a section is kept instead. h : optional (B, n_vertices) from
+    :func:`heights`; band : optional Band that holds for these bodies (a shortcut, same result).
+    """
+    n_b, n_k = levels.shape
+    if h is None:
+        h = heights(points, normals)
+    if band is not None:
+        cand, corners = band.edges, band.corners
+        ha, hb = h[:, mesh.edge_a[cand]], h[:, mesh.edge_b[cand]]
+    else:
+        ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
+        # Only edges spanning some body's range of levels can cross a plane; cutting just those
+        # keeps the (B, E, K) work proportional to the band being searched, not the region.
+        lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
+        cand = np.nonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))[0]
+        remap = np.full(mesh.edge_a.size, -1, np.int64)
+        remap[cand] = np.arange(cand.size)
+        corner_edge = remap[mesh.corner_edge]
+        corners = _EdgeCorners(corner_edge[corner_edge >= 0], cand.size)  # still in polygon order
+        ha, hb = ha[:, cand], hb[:, cand]
+    pa, pb = points[:, mesh.edge_a[cand]], points[:, mesh.edge_b[cand]]  # (B, E, 3)
+    above_a = ha[:, :, None] >= levels[:, None, :]
+    cross = above_a != (hb[:, :, None] >= levels[:, None, :])  # (B, E, K)
+    b_i, e_i, k_i = np.nonzero(cross)
+    t = (levels[b_i, k_i] - ha[b_i, e_i]) / (hb[b_i, e_i] - ha[b_i, e_i])
+    xyz = pa[b_i, e_i] + t[:, None] * (pb[b_i, e_i] - pa[b_i, e_i])
+    u_ax, v_ax = plane_basis(normals)
+    rel = xyz - seeds[b_i, k_i]
+    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[b_i]), np.einsum("nc,nc->n", rel, v_ax[b_i])], 1)
+    group = b_i * n_k + k_i
+    n_groups = n_b * n_k
+
+    group_open = np.zeros(n_groups, bool)
+    if select_all:
+        chosen = np.ones(b_i.size, bool)
+    else:
+        # A closed polygon crosses a plane an even number of times, so consecutive crossing
+        # corners of one polygon, in (body, level, corner) order, pair up into section segments.
+        n_nodes = b_i.size
+        deg = corners.count[e_i]  # a crossed edge's polygons each hold one end of a segment
+        entry_start = np.cumsum(deg) - deg
+        entry_node = np.repeat(np.arange(n_nodes), deg)
+        entry_corner = corners.corner[corners.start[e_i][entry_node] + np.arange(entry_node.size)
+                                      - entry_start[entry_node]]
+        key = group[entry_node] * corners.n_corners + entry_corner
+        perm = np.argsort(key)
+        nodes = entry_node[perm]
+        s0, s1 = nodes[0::2], nodes[1::2]
+        position = np.empty_like(perm)
+        position[perm] = np.arange(perm.size)
+        seg_of = position // 2  # the segment each (node, polygon) entry ended up in
+        first = seg_of[entry_start]
+        second = np.where(deg == 2, seg_of[np.minimum(entry_start + 1, seg_of.size - 1)], -1)
+        if corners.manifold:
+            n_comp, label = chain_labels(s0, s1, first, second)
+        else:
+            n_comp, label = _scipy_labels(s0, s1, n_nodes)
+        # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
+        u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
+        straddle = (v0 > 0) != (v1 > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
+        hits = np.bincount(label[s0], weights=(straddle & (u_hit > 0)), minlength=n_comp)
+        outside = (np.round(hits).astype(np.int64) % 2) == 0
+        dist = np.full(n_comp, np.inf)
+        np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
+        comp_group = np.zeros(n_comp, np.int64)
+        comp_group[label] = group
+        order = np.lexsort((dist, outside, comp_group))
+        first = np.ones(order.size, bool)
+        first[1:] = comp_group[order[1:]] != comp_group[order[:-1]]
+        picked = np.zeros(n_comp, bool)
+        picked[order[first]] = True
+        chosen = picked[label]
+        # Inside the region every crossed edge joins two segments; a chain end means the loop
+        # runs into polygons outside the region.
+        degree = np.bincount(s0, minlength=n_nodes) + np.bincount(s1, minlength=n_nodes)
+        comp_open = np.zeros(n_comp, bool)
+        comp_open[label[degree == 1]] = True
+        group_open[comp_group[picked]] = comp_open[picked]
+
+    n_points = np.bincount(group[chosen], minlength=n_groups)
+    order = np.argsort(group[chosen], kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(n_points)])
+    return SectionPoints(uv[chosen][order], bounds, group_open)
+
+
+class _EdgeCorners:
+    """The polygon corners of each edge, as a table: corner ids (positions in the corner list)
+    start[e]:start[e] + count[e] of ``corner``, ascending; manifold: no edge has more than two."""
+
+    def __init__(self, corner_edge, n_edges):
+        self.n_corners = corner_edge.size
+        self.count = np.bincount(corner_edge, minlength=n_edges)
+        self.start = np.cumsum(self.count) - self.count
+        self.corner = np.argsort(corner_edge, kind="stable")
+        self.manifold = bool(self.count.max(initial=0) <= 2)
+
+
+def chain_labels(s0, s1, first, second):
+    """Connected components of the section graph: (n_comp, label (n_nodes,) int).
+
+    Nodes are crossed edges, segments (s0[i], s1[i]) join them, and first/second (n_nodes,) are
+    each node's segments (second -1 at a chain end). The labels are those of
+    scipy.sparse.csgraph.connected_components: components numbered in the order of their lowest
+    node. With at most two segments per node the components are chains and cycles, and pointer
+    doubling along them finds each one's lowest node in log2(length) steps.
+    """
+    n_seg, n_nodes = s0.size, first.size
+    if n_seg == 0 or np.any(s0 == s1):
+        return _scipy_labels(s0, s1, n_nodes)
+    # Half-segment 2i runs s0[i] -> s1[i], 2i + 1 runs s1[i] -> s0[i]; its successor leaves the
+    # head node by the head's other segment, or stays put at a chain end.
+    head = np.empty(2 * n_seg, np.int64)
+    head[0::2], head[1::2] = s1, s0
+    own = np.arange(2 * n_seg) // 2
+    f, s = first[head], second[head]
+    other = np.where(f == own, s, f)
+    succ = np.where(other < 0, np.arange(2 * n_seg), 2 * other + (s0[other] != head))
+    low = np.repeat(np.minimum(s0, s1), 2)
+    span = 1
+    while span < n_seg:
+        low = np.minimum(low, low[succ])
+        succ = succ[succ]
+        span *= 2
+    low = np.minimum(low, low[succ])
+    node_low = np.minimum(low[0::2], low[1::2])[first]
+    is_low = np.zeros(n_nodes, bool)
+    is_low[node_low] = True
+    rank = np.cumsum(is_low) - 1
+    return int(rank[-1]) + 1, rank[node_low]
+
+
+def _scipy_labels(s0, s1, n_nodes):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(s0.size, np.int8), (s0, s1)), shape=(n_nodes, n_nodes))
+    return connected_components(graph, directed=False)
+
+
+def qhull_hulls(sp: SectionPoints, groups) -> tuple:
+    """qhull's (perimeter, area) of the listed groups' convex hulls, each (len(groups),) float64.
+
+    Fewer than 3 points, or collinear or coincident ones, give (0, 0).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    groups = np.asarray(groups, np.int64)
+    perimeter = np.zeros(groups.size)
+    area = np.zeros(groups.size)
+    for i, g in enumerate(groups):
+        lo, hi = sp.bounds[g], sp.bounds[g + 1]
+        if hi - lo < 3:
+            continue
+        try:
+            hull = ConvexHull(sp.uv[lo:hi])
+        except QhullError:
+            continue  # collinear or coincident points: a section of zero area
+        perimeter[i], area[i] = hull.area, hull.volume  # in 2-D qhull's "area" is the perimeter
+    return perimeter, area
+
+
+def polygon_hulls(sp: SectionPoints) -> tuple:
+    """(perimeter, area) of every group's convex hull, each (n_groups,) float64, in numpy.
+
+    The points of each group are ordered by angle about their centroid (a star-shaped polygon
+    around an interior point); reflex vertices are then struck, all groups at once, until none
+    is left. A reflex vertex of such a polygon lies inside the triangle its neighbours make with
+    the centroid, so it is never a hull vertex. These agree with qhull to rounding (about 1e-15
+    relative); groups of fewer than 3 points give (0, 0).
+    """
+    n_groups = sp.bounds.size - 1
+    count = np.diff(sp.bounds)
+    group = np.repeat(np.arange(n_groups), count)
+    perimeter, area = np.zeros(n_groups), np.zeros(n_groups)
+    keep = count[group] >= 3
+    if not keep.any():
+        return perimeter, area
+    group, uv = group[keep], sp.uv[keep]
+    n = np.maximum(count, 1)
+    x = uv[:, 0] - (np.bincount(group, uv[:, 0], n_groups) / n)[group]
+    y = uv[:, 1] - (np.bincount(group, uv[:, 1], n_groups) / n)[group]
+    # By group, then angle (the groups' angles kept apart by 8 > 2 pi); coincident angles are
+    # points in line with the centroid, of which only the farthest can be a hull vertex.
+    order = np.argsort(group * 8.0 + np.arctan2(y, x))
+    x, y, group = x[order], y[order], group[order]
+    # Coincident points would hide a reflex vertex behind a zero-length edge.
+    dup = np.zeros(group.size, bool)
+    dup[1:] = (group[1:] == group[:-1]) & (np.abs(x[1:] - x[:-1]) < 1e-12) & (np.abs(y[1:] - y[:-1]) < 1e-12)
+    if dup.any():
+        x, y, group = x[~dup], y[~dup], group[~dup]
+    while True:
+        brk = np.flatnonzero(group[1:] != group[:-1])
+        starts = np.concatenate([[0], brk + 1])
+        ends = np.concatenate([brk, [group.size - 1]])
+        nxt = np.arange(1, group.size + 1)
+        nxt[ends] = starts
+        prv = np.arange(-1, group.size - 1)
+        prv[starts] = ends
+        turn = (x - x[prv]) * (y[nxt] - y) - (y - y[prv]) * (x[nxt] - x)
+        convex = turn >= 0
+        if convex.all():
+            break
+        x, y, group = x[convex], y[convex], group[convex]
+    perimeter += np.bincount(group, np.hypot(x[nxt] - x, y[nxt] - y), n_groups)
+    area += 0.5 * np.bincount(group, x * y[nxt] - x[nxt] * y, n_groups)
+    small = np.bincount(group, minlength=n_groups) < 3
+    perimeter[small], area[small] = 0.0, 0.0
+    return perimeter, area
