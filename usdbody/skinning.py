@@ -78,18 +78,67 @@ def linear_blend_skinning(
     Returns skinned points : (n_vertices, 3) float64.
 
     The blend is ``A[v] = sum_k w[v,k] * S[j[v,k], :, :3]`` (a 4x3 affine per vertex),
-    then ``p'[v] = [p[v], 1] @ A[v]``; blending the matrices first costs one gather of
-    4x3 blocks per influence and one small matmul per vertex.
+    then ``p'[v] = [p[v], 1] @ A[v]``. Both steps are sparse products, summing in that order:
+    a (n_vertices, n_joints) weight matrix times the (n_joints, 12) affines, then a (n_vertices,
+    4 n_vertices) matrix of homogeneous points times the (4 n_vertices, 3) blended rows. Both
+    matrices are cached for read-only inputs (a Template's), so a pose costs the two products.
     """
-    p = np.asarray(points, dtype=np.float64)
-    if geom_bind_transform is not None:
-        g = np.asarray(geom_bind_transform, dtype=np.float64)
-        p = p @ g[:3, :3] + g[3, :3]
-    affine = np.ascontiguousarray(np.asarray(skin_transforms, dtype=np.float64)[:, :, :3])  # (m, 4, 3)
-    w = np.asarray(joint_weights, dtype=np.float64)
-    idx = np.asarray(joint_indices)
-    blended = np.einsum("vk,vkrc->vrc", w, affine[idx])  # (n, 4, 3)
-    return np.einsum("vr,vrc->vc", p, blended[:, :3, :]) + blended[:, 3, :]
+    skinner = _skinner(points, joint_indices, joint_weights, geom_bind_transform)
+    return skinner(np.asarray(skin_transforms, dtype=np.float64))
+
+
+class _Skinner:
+    """One body's skin as two sparse matrices: weights (n, m) and homogeneous points (n, 4n)."""
+
+    def __init__(self, points, joint_indices, joint_weights, geom_bind_transform):
+        from scipy.sparse import csr_matrix  # not at import: modules that never skin need no scipy.sparse
+
+        p = np.asarray(points, dtype=np.float64)
+        if geom_bind_transform is not None:
+            g = np.asarray(geom_bind_transform, dtype=np.float64)
+            p = p @ g[:3, :3] + g[3, :3]
+        idx = np.asarray(joint_indices)
+        w = np.asarray(joint_weights, dtype=np.float64)
+        n, k = idx.shape
+        self.n = n
+        self.n_joints = int(idx.max()) + 1 if idx.size else 1
+        self.weights = csr_matrix((w.reshape(-1), idx.reshape(-1).astype(np.int64),
+                                   np.arange(0, n * k + 1, k, dtype=np.int64)), shape=(n, self.n_joints))
+        homogeneous = np.ones((n, 4))
+        homogeneous[:, :3] = p
+        self.points = csr_matrix((homogeneous.reshape(-1), np.arange(4 * n), np.arange(0, 4 * n + 1, 4)),
+                                 shape=(n, 4 * n))
+
+    def __call__(self, skin_transforms):
+        m = skin_transforms.shape[0]
+        if m < self.n_joints:
+            raise IndexError(f"joint index {self.n_joints - 1} is out of bounds for {m} skinning transforms")
+        affine = np.ascontiguousarray(skin_transforms[: self.n_joints, :, :3]).reshape(-1, 12)
+        blended = self.weights @ affine  # (n, 12): rows 0..3 of each vertex's 4x3 affine
+        return self.points @ blended.reshape(4 * self.n, 3)
+
+
+_SKINNERS: dict = {}
+
+
+def _read_only(a) -> bool:
+    return isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
+
+
+def _skinner(points, joint_indices, joint_weights, geom_bind_transform) -> _Skinner:
+    arrays = (points, joint_indices, joint_weights, geom_bind_transform)
+    frozen = all(a is None or _read_only(a) for a in arrays)
+    if not frozen:
+        return _Skinner(*arrays)
+    key = tuple(id(a) for a in arrays)
+    hit = _SKINNERS.get(key)
+    if hit is not None and all(x is y for x, y in zip(hit[0], arrays)):
+        return hit[1]
+    if len(_SKINNERS) > 16:
+        _SKINNERS.clear()
+    skinner = _Skinner(*arrays)
+    _SKINNERS[key] = (arrays, skinner)  # the arrays are kept alive, so their ids stay theirs
+    return skinner
 
 
 def skin_pose(template, local_pose: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
