@@ -88,10 +88,10 @@ def main(argv=None) -> int:
         return 2
     old = warnings.showwarning
     warnings.showwarning = _show_warning
-    # Load every BLAS the commands use (numpy's and scipy's own) so the limit below reaches them all.
+    # Load every BLAS the commands use (numpy's and scipy's own; scipy.sparse.linalg shares
+    # scipy.linalg's) so the limit below reaches them all.
     import numpy  # noqa: F401
     import scipy.linalg  # noqa: F401
-    import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     try:
