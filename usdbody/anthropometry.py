@@ -457,8 +457,9 @@ def _landmark_key(lm: GirthLandmark):
             lm.normal_from.tobytes(), lm.normal_to.tobytes())
 
 
-def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0) -> np.ndarray:
-    """(B,) girth in metres of one landmark on every body; ``first`` numbers the bodies in messages."""
+def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0, key=None) -> np.ndarray:
+    """(B,) girth in metres of one landmark on every body; ``first`` numbers the bodies in messages,
+    ``key`` is the landmark's :func:`_landmark_key` (computed when not given)."""
     normals, levels, seeds = _girth_planes(points, lm)
     if not np.all(np.isfinite(normals)):
         i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
@@ -466,7 +467,7 @@ def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0)
                          f"expected two distinct vertex sets along the part")
     mesh = topology.region(lm.region, regions[lm.region])
     h = heights(points, normals)
-    band = band_for(mesh, _landmark_key(lm), h, levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True))
+    band = band_for(mesh, key or _landmark_key(lm), h, levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True))
     sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
     # numpy's hulls rank the levels; qhull gives the figures that decide (those near the area
     # limit, the picked level and any level within rounding of it), so the results are qhull's.
@@ -513,10 +514,13 @@ class _Topology:
         self._meshes = {}
 
     def region(self, name, vertices):
-        key = (name, vertices.tobytes())
-        mesh = self._meshes.get(key)
-        if mesh is None:
-            mesh = self._meshes[key] = _region_mesh(self.counts, self.indices, vertices)
+        hit = self._meshes.get((name, id(vertices)))
+        if hit is not None and hit[0] is vertices:  # Landmarks hold read-only regions
+            return hit[1]
+        mesh = _region_mesh(self.counts, self.indices, vertices)
+        if len(self._meshes) > 64:
+            self._meshes.clear()
+        self._meshes[(name, id(vertices))] = (vertices, mesh)  # kept alive, so the id stays its
         return mesh
 
 
@@ -584,9 +588,10 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     n = len(names)
     cm = {f"{g}_cm": np.full(n, np.nan) for g in GIRTH_NAMES}
     for g in wanted:
+        key = _landmark_key(lm.girths[g])
         for c in range(0, n, CHUNK):
             cm[f"{g}_cm"][c : c + CHUNK] = 100.0 * _measure_girth(pts[c : c + CHUNK], topology, lm.girths[g],
-                                                                lm.regions, names, first=c)
+                                                                lm.regions, names, first=c, key=key)
     stature = 100.0 * (pts[:, :, 1].max(axis=1) - pts[:, :, 1].min(axis=1))
     if fields is None or "fat_percent" in fields:
         fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"],
