@@ -315,21 +315,23 @@ class GroupedPCA:
                     f"fitted on {self.counts_[c]}"
                 )
 
-    def transform(self, bv: BodyVectors) -> tuple:
+    def transform(self, bv: BodyVectors, residual: bool = True) -> tuple:
         """Project bodies: -> (coefficients {group: (..., k)}, residual {group: (..., f)}).
 
         The residual is the centred body minus its projection, so
-        ``mean + coefficients @ components + residual`` is the body again.
+        ``mean + coefficients @ components + residual`` is the body again. With
+        ``residual=False`` it is not computed (None): fitting needs the coefficients only.
         """
         self._check_fitted()
         self._check_body_vectors(bv)
-        coefficients, residual = {}, {}
+        coefficients, residuals = {}, {}
         for name, x in flatten(bv, self.groups_).items():
             centred = x - self.means_[name]
             c = centred @ self.components_[name].T
             coefficients[name] = c
-            residual[name] = centred - c @ self.components_[name]
-        return coefficients, residual
+            if residual:
+                residuals[name] = centred - c @ self.components_[name]
+        return coefficients, residuals if residual else None
 
     def fit_transform(self, bv: BodyVectors, sample_weight=None) -> tuple:
         """fit(bv, sample_weight) then transform(bv)."""
