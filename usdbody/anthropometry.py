@@ -460,14 +460,37 @@ def _landmark_key(lm: GirthLandmark):
 def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0, key=None) -> np.ndarray:
     """(B,) girth in metres of one landmark on every body; ``first`` numbers the bodies in messages,
     ``key`` is the landmark's :func:`_landmark_key` (computed when not given)."""
-    normals, levels, seeds = _girth_planes(points, lm)
-    if not np.all(np.isfinite(normals)):
-        i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
-        raise InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices coincide; "
-                         f"expected two distinct vertex sets along the part")
-    mesh = topology.region(lm.region, regions[lm.region])
+    out = _measure_cut(points, topology, [lm], regions, names, first, [key or _landmark_key(lm)])[0]
+    if isinstance(out, tuple):
+        raise out[1]
+    return out
+
+
+def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
+    """Girths (m) of several landmarks of one region and normal, cut together (their levels side
+    by side), on B bodies: one (B,) array per landmark, or (kind, InputError) refusing it, kind
+    "normal" (the plane's normal vertices coincide) or "section" (a section of no area).
+
+    Cutting the landmarks together gives each the sections it gets alone: a section's points and
+    loops depend only on its own body and level.
+    """
+    planes = [_girth_planes(points, lm) for lm in lms]
+    outcomes = [None] * len(lms)
+    for j, (lm, (normals, _, _)) in enumerate(zip(lms, planes)):
+        if not np.all(np.isfinite(normals)):
+            i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
+            outcomes[j] = ("normal", InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices "
+                                                f"coincide; expected two distinct vertex sets along the part"))
+    live = [j for j in range(len(lms)) if outcomes[j] is None]
+    if not live:
+        return outcomes
+    normals = planes[live[0]][0]
+    levels = np.concatenate([planes[j][1] for j in live], axis=1)
+    seeds = np.concatenate([planes[j][2] for j in live], axis=1)
+    mesh = topology.region(lms[live[0]].region, regions[lms[live[0]].region])
     h = heights(points, normals)
-    band = band_for(mesh, key or _landmark_key(lm), h, levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True))
+    band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
+                    levels.max(axis=1, keepdims=True))
     sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
     # numpy's hulls rank the levels; qhull gives the figures that decide (those near the area
     # limit, the picked level and any level within rounding of it), so the results are qhull's.
@@ -477,33 +500,42 @@ def _measure_girth(points, topology, lm: GirthLandmark, regions, names, first=0,
     if near.size:
         perimeter[near], area[near] = qhull_hulls(sp, near)
         exact[near] = True
-    shape = levels.shape
-    bad = area.reshape(shape) < _MIN_SECTION_AREA
-    if bad.any():
-        i, k = (int(x[0]) for x in np.nonzero(bad))
-        raise InputError(
-            f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
-            f"{int(sp.n_points[i * shape[1] + k])} points) encloses {area[i * shape[1] + k]:.3g} m^2; expected "
-            f"a closed section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
-        )
-    # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
-    # of this part; they count only when no level of the search is closed.
-    is_open = sp.open.reshape(shape)
-    usable = (~is_open | ~np.any(~is_open, axis=1, keepdims=True)).reshape(-1)
-    sign = 1.0 if lm.pick == "min" else -1.0
-    score = np.where(usable, sign * perimeter, np.inf).reshape(shape)
-    best = score.min(axis=1, keepdims=True)
-    contenders = usable & ((score - best) <= 1e-9 * np.abs(best)).reshape(-1)
-    refine = np.flatnonzero(contenders & ~exact)
-    if refine.size:
-        approx = perimeter[refine]
-        perimeter[refine] = qhull_hulls(sp, refine)[0]
-        if np.any(np.abs(perimeter[refine] - approx) > 1e-10 * np.abs(approx)):
-            # The numpy hull disagrees with qhull (never seen): rank every level by qhull's figure.
-            perimeter = qhull_hulls(sp, np.arange(perimeter.size))[0]
-            contenders = usable
-        score = np.where(contenders, sign * perimeter, np.inf).reshape(shape)
-    return sign * score.min(axis=1)
+    n_b, n_all = levels.shape
+    offset = 0
+    for j in live:
+        lm = lms[j]
+        n_k = planes[j][1].shape[1]
+        gid = np.arange(n_b)[:, None] * n_all + offset + np.arange(n_k)[None, :]  # (B, K) groups in sp
+        offset += n_k
+        bad = area[gid] < _MIN_SECTION_AREA
+        if bad.any():
+            i, k = (int(x[0]) for x in np.nonzero(bad))
+            outcomes[j] = ("section", InputError(
+                f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
+                f"{int(sp.n_points[gid[i, k]])} points) encloses {area[gid[i, k]]:.3g} m^2; expected a closed "
+                f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
+            ))
+            continue
+        # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
+        # of this part; they count only when no level of the search is closed.
+        is_open = sp.open[gid]
+        usable = ~is_open | ~np.any(~is_open, axis=1, keepdims=True)
+        sign = 1.0 if lm.pick == "min" else -1.0
+        score = np.where(usable, sign * perimeter[gid], np.inf)
+        best = score.min(axis=1, keepdims=True)
+        contenders = usable & ((score - best) <= 1e-9 * np.abs(best))
+        refine = gid[contenders & ~exact[gid]]
+        if refine.size:
+            approx = perimeter[refine]
+            perimeter[refine] = qhull_hulls(sp, refine)[0]
+            exact[refine] = True
+            if np.any(np.abs(perimeter[refine] - approx) > 1e-10 * np.abs(approx)):
+                # The numpy hull disagrees with qhull (never seen): rank every level by qhull's figure.
+                perimeter[gid.reshape(-1)] = qhull_hulls(sp, gid.reshape(-1))[0]
+                contenders = usable
+            score = np.where(contenders, sign * perimeter[gid], np.inf)
+        outcomes[j] = sign * score.min(axis=1)
+    return outcomes
 
 
 class _Topology:
@@ -587,11 +619,31 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     wanted = GIRTH_NAMES if fields is None else _girths_for(fields, sexes)
     n = len(names)
     cm = {f"{g}_cm": np.full(n, np.nan) for g in GIRTH_NAMES}
+    # Girths on the same region with the up axis as normal are cut together.
+    cuts, shared = [], {}
     for g in wanted:
-        key = _landmark_key(lm.girths[g])
-        for c in range(0, n, CHUNK):
-            cm[f"{g}_cm"][c : c + CHUNK] = 100.0 * _measure_girth(pts[c : c + CHUNK], topology, lm.girths[g],
-                                                                lm.regions, names, first=c, key=key)
+        gl = lm.girths[g]
+        if gl.uses_up_normal:
+            if gl.region not in shared:
+                shared[gl.region] = []
+                cuts.append(shared[gl.region])
+            shared[gl.region].append(g)
+        else:
+            cuts.append([g])
+    keys = {g: _landmark_key(lm.girths[g]) for g in wanted}
+    refused = {}  # girth -> {kind: first error}; a degenerate normal outranks a degenerate section
+    for c in range(0, n, CHUNK):
+        for cut in cuts:
+            outs = _measure_cut(pts[c : c + CHUNK], topology, [lm.girths[g] for g in cut], lm.regions, names, c,
+                                [keys[g] for g in cut])
+            for g, out in zip(cut, outs):
+                if isinstance(out, tuple):
+                    refused.setdefault(g, {}).setdefault(*out)
+                else:
+                    cm[f"{g}_cm"][c : c + CHUNK] = 100.0 * out
+    for g in wanted:  # refusals in girth order, as measuring girth by girth raises them
+        if g in refused:
+            raise refused[g].get("normal", refused[g].get("section"))
     stature = 100.0 * (pts[:, :, 1].max(axis=1) - pts[:, :, 1].min(axis=1))
     if fields is None or "fat_percent" in fields:
         fat = hodgdon_fat_percent(sexes, stature, cm["neck_cm"], cm["waist_cm"], cm["hip_cm"], cm["abdomen_cm"],
