@@ -21,6 +21,14 @@ from _common import SAMPLE
 
 GOAL_S = 15.0  # N = 1000, whole command
 GOAL_RATIO = 1.5  # time per body at the largest N over that at the smallest
+FLOOR = [sys.executable, "-c", "import pxr.Usd, numpy, scipy"]
+FLOOR_IDLE_S = 0.165  # the idle-machine figure for FLOOR: wall x FLOOR_IDLE_S / FLOOR now ~ idle wall
+
+
+def _wall(cmd) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t0
 
 
 def command_wall(n: int, source: str, out: Path) -> float:
@@ -51,10 +59,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="best of this many runs per count")
     args = ap.parse_args()
     counts = sorted(args.counts)
-    walls, inproc = {}, {}
+    walls, inproc, floors = {}, {}, []
     with tempfile.TemporaryDirectory() as d:
         for n in counts:
+            floors += [_wall(FLOOR) for _ in range(3)]
             walls[n] = min(command_wall(n, args.source, Path(d) / f"p{n}.usdc") for _ in range(args.repeat))
+            floors += [_wall(FLOOR) for _ in range(3)]
             inproc[n] = min(in_process(n, args.source) for _ in range(args.repeat))
             print(f"population --count {n:5d}: command {walls[n]:7.2f} s ({walls[n] / n * 1000:6.2f} ms/body), "
                   f"sample_population {inproc[n]:7.2f} s ({inproc[n] / n * 1000:6.2f} ms/body)")
@@ -63,9 +73,12 @@ def main() -> None:
     r_in = (inproc[hi] / hi) / (inproc[lo] / lo)
     print(f"time per body at N = {hi} over N = {lo}: command {r_cmd:.2f}x, sample_population {r_in:.2f}x "
           f"(goal <= {GOAL_RATIO}x: {'OK' if max(r_cmd, r_in) <= GOAL_RATIO else 'OVER'})")
+    load = min(floors) / FLOOR_IDLE_S
     if hi == 1000:
-        print(f"population --count 1000, whole command: {walls[hi]:.2f} s "
-              f"(goal <= {GOAL_S:g} s: {'OK' if walls[hi] <= GOAL_S else 'OVER'})")
+        idle = walls[hi] / load
+        print(f"population --count 1000, whole command: {walls[hi]:.2f} s (goal <= {GOAL_S:g} s: "
+              f"{'OK' if walls[hi] <= GOAL_S else 'OVER'}); the import floor ran {load:.2f}x its idle time, "
+              f"so about {idle:.1f} s idle ({'OK' if idle <= GOAL_S else 'OVER'})")
 
 
 if __name__ == "__main__":

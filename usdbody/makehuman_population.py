@@ -151,8 +151,8 @@ class _Separation:
         self._capacity = count
 
     def _part_centroids(self, body: np.ndarray) -> np.ndarray:
-        sums = np.zeros((self._n_parts, 3))
-        np.add.at(sums, self._labels, body)
+        # bincount sums each part in vertex order, as np.add.at does, at a tenth of its cost.
+        sums = np.stack([np.bincount(self._labels, body[:, c], self._n_parts) for c in range(3)], axis=1)
         return sums / self._sizes[:, None]
 
     def too_close(self, points: np.ndarray, body: np.ndarray) -> bool:
