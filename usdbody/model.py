@@ -14,11 +14,13 @@ from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
+from .personal import DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, cross_validate, fit_person_terms
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
 from .types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 EXTRAPOLATION_SDS = 3.0
+METHODS = ("auto", "linear", "interaction")
 
 
 def unit_of(name: str) -> str:
@@ -71,15 +73,21 @@ class BodyShapeModel:
     calibration_bounds : (lo, hi) to keep the weights in a range, or None.
     prune_alpha : set slopes with p above this to 0, or None.
     groups : PCA groups (default: the paper's nine).
+    method : "linear" (the paper's E(x)), "interaction" (person-dependent, :mod:`usdbody.personal`,
+        rank by cross-validation) or "auto" (whichever has the lower k-fold error; the default).
+    ranks, folds : identity ranks tried and folds of the cross-validation.
 
     Learned attributes: ``template_checksum_``, ``topology_checksum_``, ``body_names_``, ``sexes_``,
     ``measurements_`` {field: (n,)}, ``pca_``, ``coefficients_`` (n, K), ``calibration_``,
-    ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``.
+    ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``,
+    ``selection_`` (CVResult, None when not cross-validated), ``method_`` ("linear" or "interaction"),
+    ``person_`` (PersonTerms of the chosen rank, None for linear).
     """
 
     def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
                  max_components: int | None = 25, calibration=None,
-                 calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS):
+                 calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS,
+                 method: str = "auto", ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS):
         self.parameters = tuple(parameters) if not isinstance(parameters, str) else (parameters,)
         self.variance = variance
         self.max_components = max_components
@@ -87,6 +95,9 @@ class BodyShapeModel:
         self.calibration_bounds = calibration_bounds
         self.prune_alpha = prune_alpha
         self.groups = groups
+        self.method = method
+        self.ranks = tuple(ranks)
+        self.folds = folds
 
     # --- fitting ---------------------------------------------------------------------------
 
@@ -96,6 +107,10 @@ class BodyShapeModel:
             raise ParameterError(f"unknown parameter {unknown[0]!r}; measured fields: {', '.join(MEASUREMENT_FIELDS)}")
         if not self.parameters or len(set(self.parameters)) != len(self.parameters):
             raise ParameterError(f"parameters {self.parameters} must be distinct and at least one")
+        if self.method not in METHODS:
+            raise ParameterError(f"method={self.method!r}, expected one of {', '.join(METHODS)}")
+        if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
+            raise ParameterError(f"folds={self.folds!r}, expected an integer >= 2")
 
     def fit(self, template: Template, bodies: BodySet, measurements=None, landmarks: Landmarks | None = None,
             progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
@@ -132,11 +147,34 @@ class BodyShapeModel:
         fit = fit_wls(x, self.coefficients_, self.weights_, self.parameters, self.pca_.coefficient_names_)
         self.regression_ = prune(fit, self.prune_alpha) if self.prune_alpha is not None else fit
         self.parameters_ = tuple(self._info(p, x[:, i]) for i, p in enumerate(self.parameters))
+        self._select(template, x, say)
         self.template_checksum_ = template_checksum(template)
         self.topology_checksum_ = topology_checksum(template)
         self.body_names_ = tuple(bodies.names)
         self.sexes_ = tuple(bodies.sexes)
         return self
+
+    def _select(self, template, x, say) -> None:
+        """Cross-validate the identity ranks and keep the linear or the interaction model."""
+        self.method_, self.person_, self.selection_ = "linear", None, None
+        if self.method == "linear":
+            return
+        say("cross-validating")
+        metric = vertex_metric(self, template)
+        self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds)
+        nonzero = [k for k in self.selection_.ranks if k > 0]
+        if self.method == "interaction":
+            if not nonzero:
+                raise ParameterError(f"{len(x)} examples are too few for identity interactions with "
+                                     f"{len(self.parameters)} parameters and {self.folds} folds")
+            errs = [self.selection_.rms_m[self.selection_.ranks.index(k)] for k in nonzero]
+            k = nonzero[int(np.argmin(errs))]
+        else:
+            k = self.selection_.best
+        if k > 0:
+            self.method_ = "interaction"
+            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, k, self.parameters,
+                                            self.pca_.coefficient_names_)
 
     def _info(self, name, values):
         std, mean = _weighted_std(values, self.weights_)
@@ -207,8 +245,20 @@ class BodyShapeModel:
 
     def modify_encoded(self, template, coefficients, residual, x_src, x_trg) -> Shape:
         """b' = E(x_trg) + (b - E(x_src)) in coefficient space, residual kept."""
-        delta = self.regression_.delta(np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64))
-        return self.decode(template, coefficients + delta, residual)
+        return self.decode(template, coefficients + self.delta(coefficients, x_src, x_trg), residual)
+
+    def delta(self, coefficients, x_src, x_trg) -> np.ndarray:
+        """(K,) change of coefficients for the body ``coefficients`` (K,) moved from x_src (p,) to x_trg (p,)."""
+        x_src, x_trg = np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64)
+        if getattr(self, "person_", None) is not None:
+            return self.person_.delta(coefficients, x_src, x_trg)
+        return self.regression_.delta(x_src, x_trg)
+
+    def predict(self, x) -> np.ndarray:
+        """E(x) (..., K): the average person's coefficients for parameters x (..., p)."""
+        if getattr(self, "person_", None) is not None:
+            return self.person_.predict_average(x)
+        return self.regression_.predict(np.asarray(x, dtype=np.float64))
 
     def modify(self, template: Template, points, x_src, x_trg) -> Shape:
         """The body ``points`` moved from parameters x_src (p,) to x_trg (p,), identity kept."""
@@ -217,7 +267,7 @@ class BodyShapeModel:
 
     def synthesize(self, template: Template, x) -> Shape:
         """The average body E(x) for parameters x (p,): no residual."""
-        return self.decode(template, self.regression_.predict(np.asarray(x, dtype=np.float64)), None)
+        return self.decode(template, self.predict(np.asarray(x, dtype=np.float64)), None)
 
     def shape_per_unit(self, template: Template) -> dict:
         """{parameter: (n_vertices, 3)} rest-shape change per +1 unit of each parameter.
@@ -228,7 +278,9 @@ class BodyShapeModel:
         zero = self.pca_.stack_coefficients({g: np.zeros(k) for g, k in self.pca_.n_components_.items()})
         base = self.decode(template, zero).points
         out = {}
-        slopes = self.regression_.slopes  # (K, p)
+        # The average person's slopes; the person-dependent part needs a person (see delta).
+        slopes = self.person_.slopes_for(np.zeros(self.person_.k)) if getattr(self, "person_", None) is not None \
+            else self.regression_.slopes  # (K, p)
         for i, p in enumerate(self.parameter_names):
             out[p] = self.decode(template, zero + slopes[:, i]).points - base
         return out
@@ -257,15 +309,17 @@ class BodyShapeModel:
             d[f"pca/{k}/explained_variance"] = pca.explained_variance_[k]
             d[f"pca/{k}/explained_variance_ratio"] = pca.explained_variance_ratio_[k]
             d[f"pca/{k}/total_variance"] = np.array([pca.total_variance_[k]])
-        r = self.regression_
-        for f in dataclasses.fields(r):
-            v = getattr(r, f.name)
-            if f.name in ("param_names", "response_names"):
-                d[f"regression/{f.name}"] = np.array(v)
-            elif f.name == "alpha":
-                d["regression/alpha"] = np.array([np.nan if v is None else v])
-            else:
-                d[f"regression/{f.name}"] = np.asarray(v)
+        d.update(_fit_to_arrays(self.regression_, "regression"))
+        d["method"] = np.array([self.method, self.method_])
+        if self.selection_ is not None:
+            sel = self.selection_
+            d["selection/ranks"] = np.array(sel.ranks, dtype=np.int64)
+            d["selection/rms_m"] = sel.rms_m
+            d["selection/per_body"] = sel.per_body
+            d["selection/folds"] = np.array([sel.folds], dtype=np.int64)
+        if self.person_ is not None:
+            d.update(self.person_.to_arrays("person"))
+            d.update(_fit_to_arrays(self.person_.fit, "person/fit"))
         c = self.calibration_
         if c is not None:
             d["calibration/constraints"] = np.array([str(x) for x in c.constraints])
@@ -317,23 +371,23 @@ class BodyShapeModel:
             pca.n_features_[k] = int(pca.means_[k].size)
         pca.coefficient_names_ = tuple(f"{g.name}:{i}" for g in groups for i in range(pca.n_components_[g.name]))
         m.pca_ = pca
-        kw = {}
-        for f in dataclasses.fields(RegressionFit):
-            v = d[f"regression/{f.name}"]
-            if f.name in ("param_names", "response_names"):
-                kw[f.name] = tuple(str(x) for x in v)
-            elif f.name == "alpha":
-                kw[f.name] = None if np.isnan(v[0]) else float(v[0])
-            elif f.name in ("n", "df_resid"):
-                kw[f.name] = int(v)
-            else:
-                kw[f.name] = np.asarray(v)
-        kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
-        for key in ("se", "t", "p_values"):
-            kw[key] = kw[key].reshape(kw["coef"].shape)
-        kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
-        kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
-        m.regression_ = RegressionFit(**kw)
+        m.regression_ = _fit_from_arrays(d, "regression")
+        m.selection_, m.person_, m.method_ = None, None, "linear"
+        if "method" in d:  # older assets hold the linear model only
+            m.method, m.method_ = (str(v) for v in d["method"])
+        if "selection/ranks" in d:
+            m.selection_ = CVResult(tuple(int(k) for k in d["selection/ranks"]), np.asarray(d["selection/rms_m"], float),
+                                    np.asarray(d["selection/per_body"], float).reshape(len(d["selection/ranks"]), -1),
+                                    int(np.asarray(d["selection/folds"])[0]))
+        if m.method_ == "interaction":
+            k = int(np.asarray(d["person/k"])[0])
+            K = m.coefficients_.shape[1]
+            m.person_ = PersonTerms(k, np.asarray(d["person/x_mean"], float),
+                                    np.asarray(d["person/linear"], float).reshape(-1, K),
+                                    np.asarray(d["person/directions"], float).reshape(k, K),
+                                    _fit_from_arrays(d, "person/fit"))
+        elif m.method_ != "linear":
+            raise ValueError(f"unknown model method {m.method_!r}")
         if "calibration/constraints" in d:
             cons = parse_constraints([str(x) for x in d["calibration/constraints"]])
             b = np.asarray(d["calibration/bounds"], dtype=np.float64)
@@ -349,3 +403,51 @@ class BodyShapeModel:
         else:
             m.calibration, m.calibration_ = None, None
         return m
+
+
+def _fit_to_arrays(r: RegressionFit, prefix: str) -> dict:
+    """A RegressionFit as {prefix/field: array}."""
+    d = {}
+    for f in dataclasses.fields(r):
+        v = getattr(r, f.name)
+        if f.name in ("param_names", "response_names"):
+            d[f"{prefix}/{f.name}"] = np.array(v)
+        elif f.name == "alpha":
+            d[f"{prefix}/alpha"] = np.array([np.nan if v is None else v])
+        else:
+            d[f"{prefix}/{f.name}"] = np.asarray(v)
+    return d
+
+
+def _fit_from_arrays(d: Mapping, prefix: str) -> RegressionFit:
+    """Inverse of _fit_to_arrays."""
+    kw = {}
+    for f in dataclasses.fields(RegressionFit):
+        v = d[f"{prefix}/{f.name}"]
+        if f.name in ("param_names", "response_names"):
+            kw[f.name] = tuple(str(x) for x in v)
+        elif f.name == "alpha":
+            kw[f.name] = None if np.isnan(v[0]) else float(v[0])
+        elif f.name in ("n", "df_resid"):
+            kw[f.name] = int(v)
+        else:
+            kw[f.name] = np.asarray(v)
+    kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
+    for key in ("se", "t", "p_values"):
+        kw[key] = kw[key].reshape(kw["coef"].shape)
+    kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
+    kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
+    return RegressionFit(**kw)
+
+
+def vertex_metric(model: "BodyShapeModel", template: Template) -> np.ndarray:
+    """(K, K) R with ‖R Δc‖² the mean squared vertex move of a coefficient change Δc (K,).
+
+    The rest shape is linear in the coefficients, so decoding each unit coefficient gives the
+    columns of that linear map U (3n, K); R is the symmetric root of UᵀU / n.
+    """
+    k = model.coefficients_.shape[1]
+    base = model.decode(template, np.zeros(k)).points.ravel()
+    u = np.stack([model.decode(template, np.eye(k)[i]).points.ravel() - base for i in range(k)], axis=1)
+    evals, evecs = np.linalg.eigh(u.T @ u / template.n_vertices)
+    return (evecs * np.sqrt(np.clip(evals, 0.0, None))) @ evecs.T

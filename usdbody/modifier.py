@@ -74,6 +74,26 @@ def check_skin(body: Template, what: str) -> None:
         raise UsdFormatError(f"{what}: skin weights of vertex {v} sum to {sums[v]:.6g}, expected 1")
 
 
+def ground_contact(points: np.ndarray) -> float:
+    """Height of the lowest point (metres, Y up) of (n, 3) points: where the body meets the floor."""
+    return float(np.min(points[:, 1]))
+
+
+def hold_ground(shape, ground: float):
+    """The Shape moved vertically so that its ground contact is at ``ground``.
+
+    A model of the rest shape has no notion of the floor: its change of the pelvis height (the
+    template's origin) moves the soles, which would float or sink the body in a layout.
+    """
+    dy = ground - ground_contact(shape.points)
+    if dy == 0.0:
+        return shape
+    up = np.array([0.0, dy, 0.0])
+    bv = shape.body_vector
+    bv = type(bv)(translations=bv.translations + up, scales=bv.scales, displacements=bv.displacements)
+    return type(shape)(shape.points + up, shape.joints + up, bv)
+
+
 @dataclass(frozen=True, eq=False)
 class VariantResult:
     name: str
@@ -105,27 +125,45 @@ class BodyModifier:
             self.source = np.asarray(source, float)
 
     def shape_for(self, requested: np.ndarray):
+        """The modified Shape for the model request (p,), standing where the body stands."""
         with np.errstate(over="ignore", invalid="ignore"):
             shape = self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
         if not np.isfinite(shape.points).all():
             raise ParameterError(f"targets {np.asarray(requested).tolist()} give a body with non-finite points")
-        return shape
+        return hold_ground(shape, self.ground)
 
-    def variant(self, name: str, target: np.ndarray, exact: bool = False) -> VariantResult:
+    @property
+    def ground(self) -> float:
+        """The input body's ground contact (its lowest point's height, metres)."""
+        return ground_contact(self.rigged.points)
+
+    def tolerances(self, target) -> np.ndarray:
+        """(p,) --exact tolerance per parameter."""
+        return np.array([TOLERANCES.get(p, 1e-3 * max(abs(t), 1.0)) for p, t in zip(self.model.parameter_names, target)])
+
+    def variant(self, name: str, target: np.ndarray, exact: bool = False, named=None) -> VariantResult:
+        """Modify toward target (p,). With exact, iterate until every measured value meets its target.
+
+        Without exact, the parameters the variant does not name (``named``: names; None = all named)
+        are still held at their targets (the source's values) by the same iteration on those alone:
+        the linear model's side effects on them are not something a user asked for.
+        """
         requested = np.array(target, dtype=np.float64)
         shape = self.shape_for(requested)
         measured = measure_params(self.model, self.template, shape.points, self.sex)
         iterations = 0
-        if exact:
-            tol = np.array([TOLERANCES.get(p, 1e-3 * max(abs(t), 1.0)) for p, t in zip(self.model.parameter_names, target)])
+        held = np.ones(len(target), bool) if exact else \
+            np.array([named is not None and p not in named for p in self.model.parameter_names])
+        if held.any():
+            tol = self.tolerances(target)
             # Fixed-point on the request: measured responds to requested with a slope near 1.
-            while np.any(np.abs(measured - target) > tol):
+            while np.any(held & (np.abs(measured - target) > tol)):
                 if iterations >= MAX_ITERATIONS:
                     reached = ", ".join(f"{p}={m:.4g} (target {t:.4g})"
                                         for p, m, t in zip(self.model.parameter_names, measured, target))
-                    raise ComputationError(f"--exact: variant {name} did not converge in {MAX_ITERATIONS} "
+                    raise ComputationError(f"{'--exact' if exact else 'holding unnamed parameters'}: variant {name} did not converge in {MAX_ITERATIONS} "
                                            f"iterations; reached {reached}")
-                requested = requested + (target - measured)
+                requested = requested + np.where(held, target - measured, 0.0)
                 shape = self.shape_for(requested)
                 measured = measure_params(self.model, self.template, shape.points, self.sex)
                 iterations += 1

@@ -34,6 +34,10 @@ def add_arguments(p):
                    help="keep calibration weights in [LO, HI] (bounded variant, e.g. 0.1 10)")
     p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
     p.add_argument("--max-components", type=int, default=25, help="PCA components per group cap (default 25)")
+    p.add_argument("--method", choices=("auto", "linear", "interaction"), default="auto",
+                   help="linear: the paper's E(x); interaction: person-dependent (parameters x identity, rank by "
+                        "cross-validation); auto (default): whichever has the lower cross-validated error")
+    p.add_argument("--folds", type=int, default=10, metavar="K", help="cross-validation folds (default 10)")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
@@ -70,7 +74,8 @@ def run(args) -> int:
         raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
-                           calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
+                           calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune,
+                           method=args.method, folds=args.folds)
     model.fit(template, bodies, progress=progress)
     progress("writing")
     write_model(model, template, args.template, out)
@@ -103,4 +108,27 @@ def summary(model, n, out, seconds) -> str:
     r2 = model.regression_.r2
     lines.append(f"  regression: {len(r2)} coefficients, R^2 median {np.median(r2):.3f}, "
                  f"{int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
+    lines.extend(selection_lines(model))
     return "\n".join(lines)
+
+
+def selection_lines(model) -> list:
+    """The cross-validation table and which model won, by how much."""
+    sel = model.selection_
+    if sel is None:
+        return ["  model: linear (the paper's E(x); --method linear, not cross-validated)"]
+    lines = [f"  {sel.folds}-fold cross-validated RMS vertex error of a held-out body given its identity:"]
+    for k, e in zip(sel.ranks, sel.rms_m):
+        label = "linear (paper)" if k == 0 else f"interaction, identity rank {k}"
+        mark = "  <- chosen" if (k == 0 and model.method_ == "linear") or \
+            (model.person_ is not None and k == model.person_.k) else ""
+        lines.append(f"    {label:<30} {1000 * e:7.3f} mm{mark}")
+    lin = sel.linear_rms_m
+    if model.person_ is not None:
+        e = sel.rms_m[list(sel.ranks).index(model.person_.k)]
+        lines.append(f"  model: interaction (rank {model.person_.k}), {100 * (e / lin - 1):+.1f} % cross-validated error vs linear")
+    else:
+        best_other = min((e for k, e in zip(sel.ranks, sel.rms_m) if k > 0), default=None)
+        tail = f"; best interaction {100 * (best_other / lin - 1):+.1f} % error" if best_other is not None else ""
+        lines.append(f"  model: linear (the paper's E(x)) won the cross-validation{tail}")
+    return lines

@@ -7,7 +7,9 @@ HELP = "make a person fatter/thinner, change hip-to-waist ratio or stature: anim
 DESCRIPTION = """Modify a body with the model: for each --variant, b' = E(x_trg) + (b - E(x_src)) in
 the model's body-vector space, so the residual that makes the person who they are is kept.
 Parameters a variant does not name keep their source values (measured on the body unless --source
-gives them). Each result is rebound: new rest skeleton (template orientations, joints where the
+gives them), and are held there within the --exact tolerances even without --exact. The body keeps
+its ground contact (its lowest point stays at the same height). A model fitted with
+`--method interaction` makes the change depend on the person as well as on the parameters. Each result is rebound: new rest skeleton (template orientations, joints where the
 modified body vector puts them, no scale), new rest shape, skin weights carried over.
 
 The output's defaultPrim is a SkelRoot with the variant set bodyShape: `original` (the input, the
@@ -111,8 +113,8 @@ def run(args) -> int:
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]
     results = []
-    for (n, _), x in zip(specs, targets):
-        r = modifier.variant(n, x, exact=args.exact)
+    for (n, values), x in zip(specs, targets):
+        r = modifier.variant(n, x, exact=args.exact, named=set(values))
         results.append(r)
         variants.append(ShapeVariant(n, r.shape, params, tuple(r.target), tuple(modifier.source), tuple(r.measured),
                                      extra={"requested": [float(v) for v in r.requested], "iterations": r.iterations}))
