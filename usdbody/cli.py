@@ -25,6 +25,7 @@ COMMANDS = (
     "rig",
     "fit",
     "report",
+    "evaluate",
     "modify",
     "synthesize",
     "animate",

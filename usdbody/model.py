@@ -128,9 +128,23 @@ class BodyShapeModel:
         if measurements is None:
             measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
                                    bodies.sexes, self.landmarks_, names=bodies.names)
-        self.measurements_ = {f: np.array(measurements.column(f), dtype=np.float64) for f in MEASUREMENT_FIELDS}
+        values = {f: np.array(measurements.column(f), dtype=np.float64) for f in MEASUREMENT_FIELDS}
         say("decomposing")
         bv = decompose(template, bodies.points)
+        return self.fit_vectors(template, bv, values, bodies.names, bodies.sexes, progress)
+
+    def fit_vectors(self, template: Template, bv: BodyVectors, measurements: Mapping, names, sexes,
+                    progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
+        """fit() from decomposed bodies: bv (n, ...) body vectors, measurements {field: (n,)}; returns self.
+
+        Cross-validation folds reuse one decomposition through this (``usdbody evaluate``).
+        """
+        say = progress or (lambda step: None)
+        self._check_parameters()
+        if not hasattr(self, "landmarks_"):
+            self.landmarks_ = load_landmarks()
+        n = len(names)
+        self.measurements_ = {f: np.asarray(measurements[f], dtype=np.float64) for f in MEASUREMENT_FIELDS}
         say("PCA")
         self.pca_ = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
         coeffs, _ = self.pca_.transform(bv)
@@ -150,9 +164,17 @@ class BodyShapeModel:
         self._select(template, x, say)
         self.template_checksum_ = template_checksum(template)
         self.topology_checksum_ = topology_checksum(template)
-        self.body_names_ = tuple(bodies.names)
-        self.sexes_ = tuple(bodies.sexes)
+        self.body_names_ = tuple(names)
+        self.sexes_ = tuple(sexes)
         return self
+
+    def settings(self) -> dict:
+        """Constructor arguments that fit a model configured like this one (for refits on folds)."""
+        groups = getattr(getattr(self, "pca_", None), "groups_", self.groups)
+        return dict(parameters=self.parameters, variance=self.variance, max_components=self.max_components,
+                    calibration=self.calibration, calibration_bounds=self.calibration_bounds,
+                    prune_alpha=self.prune_alpha, groups=groups, method=self.method, ranks=self.ranks,
+                    folds=self.folds)
 
     def _select(self, template, x, say) -> None:
         """Cross-validate the identity ranks and keep the linear or the interaction model."""
@@ -379,6 +401,7 @@ class BodyShapeModel:
             m.selection_ = CVResult(tuple(int(k) for k in d["selection/ranks"]), np.asarray(d["selection/rms_m"], float),
                                     np.asarray(d["selection/per_body"], float).reshape(len(d["selection/ranks"]), -1),
                                     int(np.asarray(d["selection/folds"])[0]))
+            m.ranks, m.folds = m.selection_.ranks, m.selection_.folds
         if m.method_ == "interaction":
             k = int(np.asarray(d["person/k"])[0])
             K = m.coefficients_.shape[1]

@@ -243,3 +243,33 @@ def write_figures(model, out_dir) -> tuple:
 
 def _no_calibration(cal) -> list:
     return [("fig_calibration.png", "the model has no calibration (uniform weights)")] if cal is None else []
+
+
+ERROR_MAP_SIZE = (8.0, 6.4)
+
+
+def plot_error_map(points: np.ndarray, error_m: np.ndarray, path, title: str) -> dict:
+    """Front and side view of a body's vertices coloured by an error (mm), nearest vertices on top.
+
+    points : (n, 3) metres, Y up, facing +Z; error_m : (n,) metres. -> {"path", "max_mm"}.
+    """
+    err = np.asarray(error_m, dtype=np.float64) * 1000.0
+    vmax = float(np.percentile(err, 99)) or 1.0
+
+    def draw(fig):
+        axes = fig.subplots(1, 2)
+        for ax, (h, depth, label) in zip(axes, ((0, 2, "front"), (2, 0, "side"))):
+            sign = 1.0 if label == "front" else -1.0
+            order = np.argsort(sign * points[:, depth], kind="stable")  # far first, so near ones paint over
+            sc = ax.scatter(sign * points[order, h] if label == "side" else points[order, h], points[order, 1],
+                            c=err[order], s=1.2, cmap="viridis", vmin=0.0, vmax=vmax, linewidths=0)
+            ax.set_aspect("equal")
+            ax.set_title(label)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.grid(False)
+        fig.colorbar(sc, ax=list(axes), shrink=0.8, label="RMS error (mm)")
+        fig.suptitle(title)
+
+    _save(draw, ERROR_MAP_SIZE, path)
+    return {"path": Path(path), "max_mm": float(err.max())}
