@@ -1,95 +1,124 @@
 """Held-back check of the modifier on the same person at two weights (not part of the test suite).
 
-For each of N new MakeHuman women (a seed the sample sets and tests never use), make the same
-person at a low weight slider (0.1-0.3) and at a high one (0.7-0.9). Modify the low one toward the
-high one's measured parameters and compare, by RMS vertex distance to the true high body:
+For each of N new MakeHuman people per sex (seed 4242, which the sample sets and tests never use),
+make the same person at a low weight slider (0.1-0.3) and at a high one (0.7-0.9). Modify the low
+one toward the high one's measured parameters and compare, by RMS vertex distance to the true high
+body:
   - leaving the body unchanged,
-  - the paper's modifier (b' = E(x_trg) + (b - E(x_src))),
+  - the model (default: `fit`'s cross-validated choice; `--method linear`: the paper's
+    b' = E(x_trg) + (b - E(x_src))),
   - the average body E(x_trg) (synthesize).
-The reported "explained" share is 1 - modifier error / unchanged error.
+The ratio is modifier error / unchanged error; "explained" is 1 - ratio. Also reported: on how many
+pairs the model beats the linear one, the modified body's ground offset from the truth and its
+measured stature error. The models are fitted on the bundled 60-body set of that sex, or with
+--train-count M on M bodies that `usdbody population` regenerates deterministically (female seed 11,
+male seed 12, the sample sets' generator settings).
 
-Run from the repository root:  python tools/heldback_check.py [N] [--exact]
+Run from the repository root:
+  python tools/heldback_check.py [N] [--sex female|male|both] [--exact] [--train-count M] [--calibrated]
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
+import contextlib
+import io
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from usdbody.cli import main
+from usdbody.evaluation import identity_test
 from usdbody.makehuman import MakeHumanSource
 from usdbody.makehuman_population import body_from_provenance, sample_population
-from usdbody.modifier import BodyModifier, measure_params
-from usdbody.commands.rig import rig_loaded
 from usdbody.usdio import skel as skel_io
-from usdbody.usdio.bodies import LoadedBody
 from usdbody.usdio.model import read_model
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "sample_assets"
 SEED = 4242
+TRAIN_SEEDS = {"female": 11, "male": 12}
+
+CONFIGS = {"default (fit's choice)": [], "linear (paper)": ["--method", "linear"]}
+CALIBRATED = {"linear, calibrated, weights in [0.1, 10]": ["--method", "linear", "--calibrate", "--bounds", "0.1", "10"],
+              "linear, calibrated, least-norm (paper)": ["--method", "linear", "--calibrate"]}
 
 
-def rms(a, b):
-    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
-
-
-CONFIGS = {"default (uniform weights)": [], "calibrated, weights in [0.1, 10]": ["--calibrate", "--bounds", "0.1", "10"],
-           "calibrated, least-norm (paper)": ["--calibrate"]}
-
-
-def run(n: int = 20, exact: bool = False) -> dict:
-    out = {}
-    for label, extra in CONFIGS.items():
-        out[label] = run_config(label, extra, n, exact)
-    return out
-
-
-def run_config(label, extra, n, exact) -> dict:
-    import contextlib
-    import io
-
+def pairs(sex: str, n: int):
+    """[(a, b)] the same person at weight 0.1-0.3 and 0.7-0.9, (13380, 3) each."""
     source = MakeHumanSource(SAMPLE / "makehuman")
     template = skel_io.read_template(SAMPLE / "template.usda")
-    with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()), \
-            contextlib.redirect_stderr(io.StringIO()):
-        model_path = Path(d) / "female.usdc"
-        assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples",
-                     str(SAMPLE / "examples_female.usdc"), *extra, "--out", str(model_path)]) == 0
-        model = read_model(model_path)[0]
-    people = sample_population(source, n, "female", SEED, skew=0.0, template=template)
+    people = sample_population(source, n, sex, SEED, skew=0.0, template=template)
     rng = np.random.default_rng(SEED)
-    rows = []
-    for i, prov in enumerate(people.provenance):
+    out = []
+    for prov in people.provenance:
         lo, hi = rng.uniform(0.1, 0.3), rng.uniform(0.7, 0.9)
-        a = body_from_provenance(source, prov, weight=lo)
-        b = body_from_provenance(source, prov, weight=hi)
-        x_b = measure_params(model, template, b, "female")
-        rigged = rig_loaded(template, LoadedBody(f"p{i}", "female", a))
-        mod = BodyModifier(model, template, rigged, "female")
-        if exact:
-            shape_pts = mod.variant("t", x_b, exact=True).shape.points
-        else:
-            shape_pts = mod.shape_for(x_b).points
-        avg = model.synthesize(template, x_b).points
-        rows.append((rms(a, b), rms(shape_pts, b), rms(avg, b)))
-    r = np.array(rows) * 1000
-    out = {"unchanged_mm": r[:, 0].mean(), "modifier_mm": r[:, 1].mean(), "average_mm": r[:, 2].mean(),
-           "explained": 1 - r[:, 1].mean() / r[:, 0].mean(), "n": n}
-    print(f"{label}: held-back pairs: {n} women (seed {SEED}), weight slider 0.1-0.3 -> 0.7-0.9"
-          f"{', --exact' if exact else ''}")
-    print("  RMS vertex error to the true heavier body, mean over pairs:")
-    print(f"    unchanged                {out['unchanged_mm']:6.2f} mm")
-    print(f"    modifier                 {out['modifier_mm']:6.2f} mm   ({100 * out['explained']:.0f} % of the change explained)")
-    print(f"    average body E(x_trg)    {out['average_mm']:6.2f} mm")
-    print(f"  modifier better than unchanged on {int(np.sum(r[:, 1] < r[:, 0]))}/{n} pairs, "
-          f"better than the average body on {int(np.sum(r[:, 1] < r[:, 2]))}/{n}")
+        out.append((body_from_provenance(source, prov, weight=lo), body_from_provenance(source, prov, weight=hi)))
     return out
+
+
+def fit_models(sex: str, configs: dict, train_count: int | None, d: Path) -> dict:
+    examples = SAMPLE / f"examples_{sex}.usdc"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        if train_count:
+            examples = d / f"train_{sex}.usdc"
+            assert main(["population", "--source", str(SAMPLE / "makehuman"), "--count", str(train_count), "--sex",
+                         sex, "--seed", str(TRAIN_SEEDS[sex]), "--template", str(SAMPLE / "template.usda"),
+                         "--out", str(examples)]) == 0
+        models = {}
+        for label, extra in configs.items():
+            path = d / f"{sex}_{len(models)}.usdc"
+            assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples", str(examples), *extra,
+                         "--out", str(path)]) == 0
+            models[label] = read_model(path)[0]
+    return models
+
+
+def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count: int | None = None,
+        calibrated: bool = False) -> dict:
+    template = skel_io.read_template(SAMPLE / "template.usda")
+    configs = {**CONFIGS, **(CALIBRATED if calibrated else {})}
+    results = {}
+    for sex in sexes:
+        with tempfile.TemporaryDirectory() as d:
+            models = fit_models(sex, configs, train_count, Path(d))
+        ps = pairs(sex, n)
+        rows = {label: [identity_test(m, template, a, b, sex, exact=exact) for a, b in ps] for label, m in models.items()}
+        lin = np.array([r.modifier for r in rows["linear (paper)"]])
+        stature = list(models["linear (paper)"].parameter_names).index("stature_cm")
+        print(f"{sex}: {n} held-back pairs (seed {SEED}), weight slider 0.1-0.3 -> 0.7-0.9, trained on "
+              f"{train_count or 60} bodies{' (regenerated)' if train_count else ' (bundled set)'}"
+              f"{', --exact' if exact else ''}")
+        results[sex] = {}
+        for label, rs in rows.items():
+            m = models[label]
+            r = np.array([[x.unchanged, x.modifier, x.average] for x in rs]) * 1000
+            ratio = r[:, 1].mean() / r[:, 0].mean()
+            out = {"unchanged_mm": r[:, 0].mean(), "modifier_mm": r[:, 1].mean(), "average_mm": r[:, 2].mean(),
+                   "ratio": ratio, "ratio_sd": float(np.std(r[:, 1] / r[:, 0])),
+                   "better_than_unchanged": int(np.sum(r[:, 1] < r[:, 0])),
+                   "better_than_linear": int(np.sum(r[:, 1] / 1000 < lin - 1e-12)),
+                   "ground_mm": 1000 * float(np.mean([x.ground_offset for x in rs])),
+                   "stature_cm": float(np.mean([x.measured_error[stature] for x in rs])),
+                   "method": m.method_ + (f" rank {m.person_.k}" if m.person_ is not None else ""), "n": n}
+            results[sex][label] = out
+            print(f"  {label} [{out['method']}]:")
+            print(f"    unchanged {out['unchanged_mm']:6.2f} mm   modifier {out['modifier_mm']:6.2f} mm "
+                  f"({ratio:.3f} x unchanged, per-pair SD {out['ratio_sd']:.3f}; {100 * (1 - ratio):.0f} % explained)   "
+                  f"average body {out['average_mm']:6.2f} mm")
+            print(f"    better than unchanged on {out['better_than_unchanged']}/{n}, than linear on "
+                  f"{out['better_than_linear']}/{n}; ground offset {out['ground_mm']:+.2f} mm, "
+                  f"stature {out['stature_cm']:+.2f} cm from the target")
+    return results
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    run(int(args[0]) if args else 20, exact="--exact" in sys.argv)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("n", nargs="?", type=int, default=20)
+    ap.add_argument("--sex", choices=("female", "male", "both"), default="both")
+    ap.add_argument("--exact", action="store_true")
+    ap.add_argument("--train-count", type=int)
+    ap.add_argument("--calibrated", action="store_true", help="also the calibrated linear models")
+    a = ap.parse_args()
+    run(a.n, ("female", "male") if a.sex == "both" else (a.sex,), a.exact, a.train_count, a.calibrated)

@@ -1,0 +1,125 @@
+"""The person-dependent model, its selection by cross-validation and `usdbody evaluate`, against independent recomputations."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+
+from conftest import SAMPLE
+from usdbody.cli import main
+from usdbody.model import BodyShapeModel, vertex_metric
+from usdbody.personal import cross_validate, fit_person_terms
+from usdbody.regression import fit_wls
+from usdbody.types import BodySet
+from usdbody.usdio import examples as examples_io
+from usdbody.usdio import skel as skel_io
+
+N = 24
+
+
+@pytest.fixture(scope="module")
+def data():
+    template = skel_io.read_template(SAMPLE / "template.usda")
+    bodies = examples_io.read_examples(SAMPLE / "examples_female.usdc", template)
+    sub = BodySet(bodies.names[:N], bodies.sexes[:N], bodies.points[:N], bodies.provenance[:N])
+    model = BodyShapeModel(method="linear").fit(template, sub)
+    x = np.stack([model.measurements_[p] for p in model.parameter_names], axis=1)
+    return template, sub, model, x, vertex_metric(model, template)
+
+
+def test_vertex_metric_measures_mean_squared_vertex_moves(data):
+    template, _, model, _, metric = data
+    rng = np.random.default_rng(0)
+    dc = rng.normal(size=model.coefficients_.shape[1]) * 0.01
+    zero = np.zeros_like(dc)
+    moved = model.decode(template, dc).points - model.decode(template, zero).points
+    assert np.sum((metric @ dc) ** 2) == pytest.approx(np.mean(np.sum(moved**2, axis=1)), rel=1e-9)
+
+
+def test_interaction_statistics_match_statsmodels(data):
+    _, _, model, x, metric = data
+    c = model.coefficients_
+    terms = fit_person_terms(x, c, np.ones(N), metric, 2, model.parameter_names, model.pca_.coefficient_names_)
+    z = terms.identity(c, x)
+    # Identity coordinates are standardised and uncorrelated with the parameters (they are residuals).
+    assert np.allclose(np.mean(z**2, axis=0), 1.0)
+    assert np.allclose(np.column_stack([np.ones(N), x]).T @ z, 0.0, atol=1e-8)
+    xc = x - x.mean(axis=0)
+    design = sm.add_constant(np.column_stack([xc, z, np.einsum("np,nk->npk", xc, z).reshape(N, -1)]))
+    for j in (0, 3, 17):
+        ref = sm.WLS(c[:, j], design, weights=np.ones(N)).fit()
+        assert np.allclose(terms.fit.coef[j], ref.params, rtol=1e-6, atol=1e-12)
+        assert np.allclose(terms.fit.se[j], ref.bse, rtol=1e-6)
+        assert np.allclose(terms.fit.p_values[j], ref.pvalues, rtol=1e-5, atol=1e-12)
+        assert terms.fit.f_ratio[j] == pytest.approx(ref.fvalue, rel=1e-6)
+
+
+def test_person_dependent_delta(data):
+    _, _, model, x, metric = data
+    c = model.coefficients_
+    terms = fit_person_terms(x, c, np.ones(N), metric, 2, model.parameter_names, model.pca_.coefficient_names_)
+    dx = np.array([5.0, 0.0, 0.0])
+    assert np.array_equal(terms.delta(c[0], x[0], x[0]), np.zeros(c.shape[1]))
+    d0, d1 = terms.delta(c[0], x[0], x[0] + dx), terms.delta(c[1], x[1], x[1] + dx)
+    assert not np.allclose(d0, d1)  # the change follows the person
+    # ... and is linear in the parameter change, with the person's own slopes
+    assert np.allclose(d0, terms.slopes_for(terms.identity(c[0], x[0])) @ dx)
+
+
+def test_cross_validation_rank_zero_is_the_linear_models_kfold_error(data):
+    _, _, model, x, metric = data
+    c = model.coefficients_
+    cv = cross_validate(x, c, np.ones(N), metric, ranks=(0,), folds=4)
+    err = []
+    for f in range(4):
+        test = np.arange(N) % 4 == f
+        fit = fit_wls(x[~test], c[~test])
+        err.append(np.sum(((fit.predict(x[test]) - c[test]) @ metric.T) ** 2, axis=1))
+    assert cv.rms_m[0] == pytest.approx(np.sqrt(np.mean(np.concatenate(err))), rel=1e-9)
+
+
+def test_fit_auto_keeps_the_winner_and_round_trips(data):
+    template, sub, _, _, _ = data
+    m = BodyShapeModel(method="interaction", ranks=(0, 1, 2), folds=4).fit(template, sub)
+    assert m.method_ == "interaction" and m.person_.k in (1, 2)
+    back = BodyShapeModel.from_arrays(m.to_arrays())
+    assert back.method_ == "interaction" and back.person_.k == m.person_.k
+    c, x = m.coefficients_[3], np.array([m.measurements_[p][3] for p in m.parameter_names])
+    assert np.array_equal(back.delta(c, x, x + 1.0), m.delta(c, x, x + 1.0))
+    auto = BodyShapeModel(ranks=(0, 1, 2), folds=4).fit(template, sub)
+    k = auto.selection_.ranks[int(np.argmin(auto.selection_.rms_m))]
+    assert (auto.person_.k if auto.person_ is not None else 0) == k
+
+
+def test_assets_without_a_method_read_as_linear(data):
+    _, _, model, _, _ = data
+    d = {k: v for k, v in model.to_arrays().items() if k != "method" and not k.startswith("selection/")}
+    old = BodyShapeModel.from_arrays(d)
+    assert old.method_ == "linear" and old.person_ is None
+    x = np.array([25.0, 1.45, 160.0])
+    assert np.array_equal(old.delta(model.coefficients_[0], x, x + 1), model.regression_.delta(x, x + 1))
+
+
+def test_evaluate_loo_matches_refits_by_hand(data, tmp_path, capsys):
+    template, sub, _, _, _ = data
+    examples = tmp_path / "set.usdc"
+    examples_io.write_examples(template, sub, examples)
+    model_path = tmp_path / "m.usdc"
+    assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples", str(examples), "--method", "linear",
+                 "--out", str(model_path)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(model_path), "--examples", str(examples), "--param-bodies", "0", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    cv = result["cross_validation"]
+    assert cv["folds"] == "leave-one-out" and cv["n_bodies"] == N
+    for i in (0, 7, 19):
+        keep = [j for j in range(N) if j != i]
+        rest = BodySet([sub.names[j] for j in keep], [sub.sexes[j] for j in keep], sub.points[keep])
+        m = BodyShapeModel(method="linear").fit(template, rest)
+        full = BodyShapeModel(method="linear").fit(template, sub)
+        x = np.array([full.measurements_[p][i] for p in m.parameter_names])
+        rms = np.sqrt(np.mean(np.sum((m.synthesize(template, x).points - sub.points[i]) ** 2, axis=1)))
+        assert cv["per_body_mm"][sub.names[i]] == pytest.approx(1000 * rms, rel=1e-7)
