@@ -65,10 +65,9 @@ def cross_validated_average(model, template: Template, points: np.ndarray, bv: B
     n = len(points)
     fold = fold_assignment(n, folds)
     settings = model.settings()
-    if model.person_ is not None:  # refit the chosen rank; no nested choice
-        settings.update(method="interaction", ranks=(0, model.person_.k))
-    else:
-        settings.update(method="linear")
+    # Refit the chosen method and rank, no nested choice.
+    settings.update(method=model.method_, joint_params=model.joint_params_,
+                    ranks=(model.person_.k if model.person_ is not None else 0,))
     out = np.empty(points.shape[:2])
     for f in np.unique(fold):
         test, train = np.flatnonzero(fold == f), np.flatnonzero(fold != f)

@@ -20,7 +20,8 @@ from .types import BodySet, BodyVectors, Template, template_checksum, topology_c
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 EXTRAPOLATION_SDS = 3.0
-METHODS = ("auto", "linear", "interaction")
+METHODS = ("person", "linear")
+LENGTH_PARAMETERS = ("stature_cm",)  # the parameters that may move the joints in the person model
 
 
 def unit_of(name: str) -> str:
@@ -73,21 +74,30 @@ class BodyShapeModel:
     calibration_bounds : (lo, hi) to keep the weights in a range, or None.
     prune_alpha : set slopes with p above this to 0, or None.
     groups : PCA groups (default: the paper's nine).
-    method : "linear" (the paper's E(x)), "interaction" (person-dependent, :mod:`usdbody.personal`,
-        rank by cross-validation) or "auto" (whichever has the lower k-fold error; the default).
+    method : "person" (the default) or "linear" (the paper's model: every PCA coefficient linear in
+        every parameter). The person model (:mod:`usdbody.personal`) differs in two ways. The
+        joints' translations follow ``joint_params`` alone: fat % and hip/waist change soft tissue,
+        and in a sample of different people they correlate with joint placement only through
+        other traits (a belly from a local shape moves the regressor's spine joints), which one
+        person gaining weight does not have. And the slopes depend on the person through
+        parameter x identity interactions whose rank is chosen by k-fold cross-validation (0 when
+        they do not pay).
+    joint_params : parameters that drive the joint translations in the person model (default: the
+        length parameters among ``parameters``, i.e. stature; all when there is none).
     ranks, folds : identity ranks tried and folds of the cross-validation.
 
     Learned attributes: ``template_checksum_``, ``topology_checksum_``, ``body_names_``, ``sexes_``,
     ``measurements_`` {field: (n,)}, ``pca_``, ``coefficients_`` (n, K), ``calibration_``,
     ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``,
-    ``selection_`` (CVResult, None when not cross-validated), ``method_`` ("linear" or "interaction"),
-    ``person_`` (PersonTerms of the chosen rank, None for linear).
+    ``selection_`` (CVResult), ``method_`` ("person" or "linear"), ``person_`` (PersonTerms of the
+    chosen rank, None for linear), ``joint_params_`` (tuple). ``regression_`` is always the paper's
+    full linear fit (the report's tables); ``person_.fit`` holds the person model's terms.
     """
 
     def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
                  max_components: int | None = 25, calibration=None,
                  calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS,
-                 method: str = "auto", ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS):
+                 method: str = "person", joint_params=None, ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS):
         self.parameters = tuple(parameters) if not isinstance(parameters, str) else (parameters,)
         self.variance = variance
         self.max_components = max_components
@@ -96,6 +106,7 @@ class BodyShapeModel:
         self.prune_alpha = prune_alpha
         self.groups = groups
         self.method = method
+        self.joint_params = None if joint_params is None else tuple(joint_params)
         self.ranks = tuple(ranks)
         self.folds = folds
 
@@ -109,6 +120,10 @@ class BodyShapeModel:
             raise ParameterError(f"parameters {self.parameters} must be distinct and at least one")
         if self.method not in METHODS:
             raise ParameterError(f"method={self.method!r}, expected one of {', '.join(METHODS)}")
+        bad = [q for q in self.joint_params or () if q not in self.parameters]
+        if bad:
+            raise ParameterError(f"joint parameter {bad[0]!r} is not one of the model's parameters "
+                                 f"{', '.join(self.parameters)}")
         if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
             raise ParameterError(f"folds={self.folds!r}, expected an integer >= 2")
 
@@ -173,30 +188,37 @@ class BodyShapeModel:
         groups = getattr(getattr(self, "pca_", None), "groups_", self.groups)
         return dict(parameters=self.parameters, variance=self.variance, max_components=self.max_components,
                     calibration=self.calibration, calibration_bounds=self.calibration_bounds,
-                    prune_alpha=self.prune_alpha, groups=groups, method=self.method, ranks=self.ranks,
+                    prune_alpha=self.prune_alpha, groups=groups, method=self.method,
+                    joint_params=self.joint_params, ranks=self.ranks,
                     folds=self.folds)
 
+    def _joint_params(self) -> tuple:
+        if self.joint_params is not None:
+            return self.joint_params
+        lengths = tuple(q for q in self.parameters if q in LENGTH_PARAMETERS)
+        return lengths or self.parameters
+
+    def fixed_slopes(self) -> np.ndarray:
+        """(K, p) bool: the slopes the person model holds at 0 (joint translations on non-joint parameters)."""
+        groups = {g.name: g.component for g in self.pca_.groups_}
+        rows = np.array([groups[name.split(":")[0]] == "translations" for name in self.pca_.coefficient_names_])
+        cols = np.array([q not in self.joint_params_ for q in self.parameters])
+        return rows[:, None] & cols[None, :]
+
     def _select(self, template, x, say) -> None:
-        """Cross-validate the identity ranks and keep the linear or the interaction model."""
-        self.method_, self.person_, self.selection_ = "linear", None, None
-        if self.method == "linear":
-            return
+        """Cross-validate the identity ranks; keep the person model of the best rank, or the linear one."""
+        self.person_ = None
+        self.joint_params_ = self._joint_params() if self.method == "person" else self.parameters
         say("cross-validating")
         metric = vertex_metric(self, template)
-        self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds)
-        nonzero = [k for k in self.selection_.ranks if k > 0]
-        if self.method == "interaction":
-            if not nonzero:
-                raise ParameterError(f"{len(x)} examples are too few for identity interactions with "
-                                     f"{len(self.parameters)} parameters and {self.folds} folds")
-            errs = [self.selection_.rms_m[self.selection_.ranks.index(k)] for k in nonzero]
-            k = nonzero[int(np.argmin(errs))]
-        else:
-            k = self.selection_.best
-        if k > 0:
-            self.method_ = "interaction"
-            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, k, self.parameters,
-                                            self.pca_.coefficient_names_)
+        fixed = self.fixed_slopes()
+        self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds,
+                                         fixed if fixed.any() else None)
+        self.method_ = self.method
+        if self.method == "person":
+            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, self.selection_.best,
+                                            self.parameters, self.pca_.coefficient_names_,
+                                            fixed if fixed.any() else None)
 
     def _info(self, name, values):
         std, mean = _weighted_std(values, self.weights_)
@@ -333,12 +355,14 @@ class BodyShapeModel:
             d[f"pca/{k}/total_variance"] = np.array([pca.total_variance_[k]])
         d.update(_fit_to_arrays(self.regression_, "regression"))
         d["method"] = np.array([self.method, self.method_])
+        d["joint_params"] = np.array(self.joint_params_)
         if self.selection_ is not None:
             sel = self.selection_
             d["selection/ranks"] = np.array(sel.ranks, dtype=np.int64)
             d["selection/rms_m"] = sel.rms_m
             d["selection/per_body"] = sel.per_body
             d["selection/folds"] = np.array([sel.folds], dtype=np.int64)
+            d["selection/paper_rms_m"] = np.array([sel.paper_rms_m])
         if self.person_ is not None:
             d.update(self.person_.to_arrays("person"))
             d.update(_fit_to_arrays(self.person_.fit, "person/fit"))
@@ -395,14 +419,18 @@ class BodyShapeModel:
         m.pca_ = pca
         m.regression_ = _fit_from_arrays(d, "regression")
         m.selection_, m.person_, m.method_ = None, None, "linear"
+        m.method, m.joint_params_ = "linear", m.parameters
         if "method" in d:  # older assets hold the linear model only
             m.method, m.method_ = (str(v) for v in d["method"])
+            m.joint_params_ = tuple(str(v) for v in d["joint_params"])
+            m.joint_params = m.joint_params_
         if "selection/ranks" in d:
             m.selection_ = CVResult(tuple(int(k) for k in d["selection/ranks"]), np.asarray(d["selection/rms_m"], float),
                                     np.asarray(d["selection/per_body"], float).reshape(len(d["selection/ranks"]), -1),
-                                    int(np.asarray(d["selection/folds"])[0]))
+                                    int(np.asarray(d["selection/folds"])[0]),
+                                    float(np.asarray(d["selection/paper_rms_m"])[0]))
             m.ranks, m.folds = m.selection_.ranks, m.selection_.folds
-        if m.method_ == "interaction":
+        if m.method_ == "person":
             k = int(np.asarray(d["person/k"])[0])
             K = m.coefficients_.shape[1]
             m.person_ = PersonTerms(k, np.asarray(d["person/x_mean"], float),

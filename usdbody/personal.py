@@ -13,6 +13,9 @@ so the slope of the shape with the parameters is ``B + H z``: it follows the per
 design is an ordinary one, :func:`usdbody.regression.fit_wls` gives every new term its coefficient,
 standard error, t, p, and each response its F and R².
 
+Optionally some slopes are held at 0 (``fixed``): the model asset's default keeps the joints'
+translations driven by stature alone (see :class:`usdbody.model.BodyShapeModel`).
+
 The rank ``k`` is the regularisation. It is chosen by k-fold cross-validation on the examples
 (:func:`cross_validate`): every fold refits the linear model, the identity directions and the
 interactions on the other folds, then predicts each held-out body's coefficients from its
@@ -28,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .regression import RegressionFit, fit_wls
+from .regression import RegressionFit, fit_wls, restrict
 
 __all__ = ["PersonTerms", "identity_directions", "interaction_design", "fit_person_terms", "cross_validate",
            "CVResult", "DEFAULT_RANKS", "DEFAULT_FOLDS"]
@@ -133,8 +136,18 @@ class PersonTerms:
         return d
 
 
-def fit_person_terms(x, c, w, metric, k: int, param_names, response_names) -> PersonTerms:
-    """Fit the person-dependent model of rank k; x (n, p), c (n, K), w (n,), metric (K, K)."""
+def design_mask(fixed, k: int) -> np.ndarray:
+    """fixed (K, p) bool (slopes forced to 0) -> (K, p + k + p·k) over interaction_design's columns."""
+    fixed = np.asarray(fixed, dtype=bool)
+    n_resp, p = fixed.shape
+    return np.concatenate([fixed, np.zeros((n_resp, k), bool), np.repeat(fixed, k, axis=1)], axis=1)
+
+
+def fit_person_terms(x, c, w, metric, k: int, param_names, response_names, fixed=None) -> PersonTerms:
+    """Fit the person-dependent model of rank k; x (n, p), c (n, K), w (n,), metric (K, K).
+
+    fixed : (K, p) bool or None: parameter slopes (and their interactions) held at 0 per response.
+    """
     x, c, w = np.asarray(x, float), np.asarray(c, float), np.asarray(w, float)
     lin = _linear(x, c, w)
     residual = c - lin[0] - x @ lin[1:]
@@ -143,42 +156,50 @@ def fit_person_terms(x, c, w, metric, k: int, param_names, response_names) -> Pe
     xm = w @ x / w.sum()
     design = interaction_design(x - xm, z)
     fit = fit_wls(design, c, w, term_names(param_names, k), response_names)
+    if fixed is not None:
+        fit = restrict(fit, design_mask(fixed, k))
     return PersonTerms(k, xm, lin, directions, fit)
 
 
 @dataclass(frozen=True, eq=False)
 class CVResult:
-    """ranks (m,), rms_m (m,) k-fold RMS vertex error per rank, per_body (m, n) mean squared error, folds, best."""
+    """k-fold RMS vertex error (m) per identity rank.
+
+    ranks (m,); rms_m (m,) with the model's restrictions; per_body (m, n) squared errors (m²);
+    folds; paper_rms_m: the paper's unrestricted linear model, scored the same way.
+    """
 
     ranks: tuple
     rms_m: np.ndarray
     per_body: np.ndarray
     folds: int
+    paper_rms_m: float
 
     @property
     def best(self) -> int:
         return int(self.ranks[int(np.argmin(self.rms_m))])
 
-    @property
-    def linear_rms_m(self) -> float:
-        return float(self.rms_m[list(self.ranks).index(0)])
-
 
 def usable_ranks(n: int, p: int, folds: int, ranks=DEFAULT_RANKS) -> tuple:
-    """Ranks whose design fits in a training fold (n − n/folds examples, with 2 spare)."""
+    """The ranks whose design (with the largest rank's identity main effects) fits in a training fold."""
     n_train = n - int(np.ceil(n / folds))
-    kmax_of = [k for k in ranks if n_train >= 2 + p + max(ranks) + p * k + 1]
-    return tuple(kmax_of) if 0 in kmax_of else (0,)
+    ranks = tuple(sorted(set(int(k) for k in ranks)))
+    while ranks and n_train < 2 + p + max(ranks) + p * max(ranks) + 1:
+        ranks = ranks[:-1]
+    return ranks or (0,)
 
 
-def cross_validate(x, c, w, metric, ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS) -> CVResult:
-    """k-fold (body i in fold i mod folds) RMS vertex error of each identity rank (see module docstring)."""
+def cross_validate(x, c, w, metric, ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS, fixed=None) -> CVResult:
+    """k-fold (body i in fold i mod folds) RMS vertex error of each identity rank (see module docstring).
+
+    fixed : (K, p) bool or None, as in :func:`fit_person_terms`; the paper's model is scored without it.
+    """
     x, c, w = np.asarray(x, float), np.asarray(c, float), np.asarray(w, float)
     n, p = x.shape
     folds = int(min(folds, n))
     ranks = usable_ranks(n, p, folds, ranks)
     kmax = max(ranks)
-    err = np.zeros((len(ranks), n))
+    err = np.zeros((len(ranks) + 1, n))
     for f in range(folds):
         test = np.arange(n) % folds == f
         tr = ~test
@@ -189,11 +210,22 @@ def cross_validate(x, c, w, metric, ranks=DEFAULT_RANKS, folds: int = DEFAULT_FO
         z_tr, z_te = r_tr @ directions.T, r_te @ directions.T
         xm = w[tr] @ x[tr] / w[tr].sum()
         sw = np.sqrt(np.abs(w[tr]))[:, None]
-        for i, k in enumerate(ranks):
+        for i, k in enumerate(ranks + (0,)):
+            restricted = i < len(ranks) and fixed is not None
+
             def design(xs, zs):
                 inter = ((xs - xm)[:, :, None] * zs[:, None, :k]).reshape(len(xs), -1)
                 return np.column_stack([np.ones(len(xs)), xs - xm, zs, inter])
-            coef = np.linalg.lstsq(design(x[tr], z_tr) * sw, c[tr] * sw, rcond=None)[0]
+            d_tr = design(x[tr], z_tr)
+            coef = np.linalg.lstsq(d_tr * sw, c[tr] * sw, rcond=None)[0]  # (1 + cols, K)
+            if restricted:
+                # columns: 1, x (p), z (kmax), x ⊗ z[:k] (p·k); zeroed slopes move into the intercept
+                mask = np.concatenate([fixed, np.zeros((fixed.shape[0], kmax), bool), np.repeat(fixed, k, axis=1)],
+                                      axis=1).T  # (cols, K)
+                col_mean = w[tr] @ d_tr[:, 1:] / w[tr].sum()
+                coef[0] += np.sum(np.where(mask, coef[1:], 0.0) * col_mean[:, None], axis=0)
+                coef[1:] = np.where(mask, 0.0, coef[1:])
             e = (design(x[test], z_te) @ coef - c[test]) @ metric.T
             err[i, test] = np.sum(e**2, axis=1)
-    return CVResult(ranks, np.sqrt(np.average(err, axis=1, weights=np.abs(w))), err, folds)
+    rms = np.sqrt(np.average(err, axis=1, weights=np.abs(w)))
+    return CVResult(ranks, rms[:-1], err[:-1], folds, float(rms[-1]))

@@ -39,6 +39,7 @@ __all__ = [
     "fit_parameters",
     "fit_wls",
     "prune",
+    "restrict",
 ]
 
 DEFAULT_PARAMETERS = ("fat_percent", "hip_waist_ratio", "stature_cm")
@@ -333,3 +334,19 @@ def fit_parameters(
     """:func:`fit_wls` on the named measured parameters; data : name -> (n,), Y : (n, r)."""
     x, names = design_matrix(data, names)
     return fit_wls(x, Y, weights, names, response_names)
+
+
+def restrict(fit: RegressionFit, mask) -> RegressionFit:
+    """Set the slopes marked in mask (r, p) bool to 0, like :func:`prune` (intercepts absorb them at x̄).
+
+    A structural restriction rather than a test: which parameters may drive which response.
+    se, t, p_values, F and R² stay those of the full fit; ``pruned`` marks the zeroed slopes and
+    ``alpha`` is kept.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != fit.slopes.shape:
+        raise ParameterError(f"restriction mask has shape {mask.shape}, the slopes {fit.slopes.shape}")
+    mask = fit.pruned | mask
+    slopes = np.where(mask, 0.0, fit.slopes)
+    intercept = fit.intercepts + np.where(mask, fit.slopes, 0.0) @ fit.x_mean
+    return dataclasses.replace(fit, coef=np.column_stack([intercept, slopes]), pruned=mask)

@@ -34,9 +34,13 @@ def add_arguments(p):
                    help="keep calibration weights in [LO, HI] (bounded variant, e.g. 0.1 10)")
     p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
     p.add_argument("--max-components", type=int, default=25, help="PCA components per group cap (default 25)")
-    p.add_argument("--method", choices=("auto", "linear", "interaction"), default="auto",
-                   help="linear: the paper's E(x); interaction: person-dependent (parameters x identity, rank by "
-                        "cross-validation); auto (default): whichever has the lower cross-validated error")
+    p.add_argument("--method", choices=("person", "linear"), default="person",
+                   help="person (default): joints follow stature alone, slopes follow the person (parameter x "
+                        "identity terms, rank by cross-validation); linear: the paper's model")
+    p.add_argument("--joint-params", nargs="+", metavar="NAME",
+                   help="person model: the parameters that move the joints (default: stature_cm)")
+    p.add_argument("--ranks", nargs="+", type=int, metavar="K", default=None,
+                   help="identity ranks to cross-validate (default 0 1 2 3 4 6 8; 0 = no interactions)")
     p.add_argument("--folds", type=int, default=10, metavar="K", help="cross-validation folds (default 10)")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
@@ -75,7 +79,8 @@ def run(args) -> int:
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune,
-                           method=args.method, folds=args.folds)
+                           method=args.method, joint_params=args.joint_params, folds=args.folds,
+                           **({"ranks": tuple(args.ranks)} if args.ranks else {}))
     model.fit(template, bodies, progress=progress)
     progress("writing")
     write_model(model, template, args.template, out)
@@ -113,22 +118,22 @@ def summary(model, n, out, seconds) -> str:
 
 
 def selection_lines(model) -> list:
-    """The cross-validation table and which model won, by how much."""
+    """The cross-validation table and which model is kept."""
     sel = model.selection_
     if sel is None:
-        return ["  model: linear (the paper's E(x); --method linear, not cross-validated)"]
-    lines = [f"  {sel.folds}-fold cross-validated RMS vertex error of a held-out body given its identity:"]
+        return ["  model: linear (the paper's; an asset from before cross-validation)"]
+    lines = [f"  {sel.folds}-fold cross-validated RMS vertex error of a held-out body given its identity:",
+             f"    {'linear (paper)':<36} {1000 * sel.paper_rms_m:7.3f} mm"
+             + ("  <- kept" if model.method_ == "linear" else "")]
+    joints = ", ".join(model.joint_params_)
     for k, e in zip(sel.ranks, sel.rms_m):
-        label = "linear (paper)" if k == 0 else f"interaction, identity rank {k}"
-        mark = "  <- chosen" if (k == 0 and model.method_ == "linear") or \
-            (model.person_ is not None and k == model.person_.k) else ""
-        lines.append(f"    {label:<30} {1000 * e:7.3f} mm{mark}")
-    lin = sel.linear_rms_m
+        label = f"person, rank {k}" + (" (no interactions)" if k == 0 else "")
+        mark = "  <- kept" if model.person_ is not None and k == model.person_.k else ""
+        lines.append(f"    {label:<36} {1000 * e:7.3f} mm  {100 * (e / sel.paper_rms_m - 1):+5.1f} %{mark}")
     if model.person_ is not None:
-        e = sel.rms_m[list(sel.ranks).index(model.person_.k)]
-        lines.append(f"  model: interaction (rank {model.person_.k}), {100 * (e / lin - 1):+.1f} % cross-validated error vs linear")
+        lines.append(f"  model: person (joints follow {joints}; identity rank {model.person_.k}, chosen by "
+                     f"cross-validation). The cross-validated error is that of predicting other people; the "
+                     f"person model is the default because it changes one person better (README, Limits)")
     else:
-        best_other = min((e for k, e in zip(sel.ranks, sel.rms_m) if k > 0), default=None)
-        tail = f"; best interaction {100 * (best_other / lin - 1):+.1f} % error" if best_other is not None else ""
-        lines.append(f"  model: linear (the paper's E(x)) won the cross-validation{tail}")
+        lines.append("  model: linear (the paper's b' = E(x_trg) + (b - E(x_src)), --method linear)")
     return lines
