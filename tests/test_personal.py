@@ -78,20 +78,43 @@ def test_cross_validation_rank_zero_is_the_linear_models_kfold_error(data):
         test = np.arange(N) % 4 == f
         fit = fit_wls(x[~test], c[~test])
         err.append(np.sum(((fit.predict(x[test]) - c[test]) @ metric.T) ** 2, axis=1))
+    ref = np.sqrt(np.mean(np.concatenate(err)))
+    assert cv.rms_m[0] == pytest.approx(ref, rel=1e-9)
+    assert cv.paper_rms_m == pytest.approx(ref, rel=1e-9)
+
+
+def test_cross_validation_of_a_restriction_refits_without_those_slopes(data):
+    _, _, model, x, metric = data
+    c = model.coefficients_
+    fixed = np.zeros((c.shape[1], 3), bool)
+    fixed[:5, :2] = True  # the first 5 responses on stature alone
+    cv = cross_validate(x, c, np.ones(N), metric, ranks=(0,), folds=4, fixed=fixed)
+    err = []
+    for f in range(4):
+        test = np.arange(N) % 4 == f
+        full = fit_wls(x[~test], c[~test])
+        pred = full.predict(x[test])
+        # zeroed slopes move into the intercept at the training mean; the partial stature slope stays
+        pred[:, :5] = full.intercepts[:5] + full.slopes[:5, :2] @ full.x_mean[:2] + x[test, 2:] @ full.slopes[:5, 2:].T
+        err.append(np.sum(((pred - c[test]) @ metric.T) ** 2, axis=1))
     assert cv.rms_m[0] == pytest.approx(np.sqrt(np.mean(np.concatenate(err))), rel=1e-9)
 
 
-def test_fit_auto_keeps_the_winner_and_round_trips(data):
+def test_person_model_holds_joints_to_stature_and_round_trips(data):
     template, sub, _, _, _ = data
-    m = BodyShapeModel(method="interaction", ranks=(0, 1, 2), folds=4).fit(template, sub)
-    assert m.method_ == "interaction" and m.person_.k in (1, 2)
-    back = BodyShapeModel.from_arrays(m.to_arrays())
-    assert back.method_ == "interaction" and back.person_.k == m.person_.k
+    m = BodyShapeModel(ranks=(0, 1, 2), folds=4).fit(template, sub)
+    assert m.method_ == "person" and m.joint_params_ == ("stature_cm",)
+    assert m.person_.k == m.selection_.ranks[int(np.argmin(m.selection_.rms_m))]
     c, x = m.coefficients_[3], np.array([m.measurements_[p][3] for p in m.parameter_names])
+    d = m.delta(c, x, x + np.array([6.0, 0.05, 0.0]))  # fat and hip/waist only
+    translations = np.array([n.startswith("translation") for n in m.pca_.coefficient_names_])
+    assert np.all(d[translations] == 0.0) and np.any(d[~translations] != 0.0)
+    assert np.any(m.delta(c, x, x + np.array([0.0, 0.0, 5.0]))[translations] != 0.0)
+    back = BodyShapeModel.from_arrays(m.to_arrays())
+    assert back.method_ == "person" and back.person_.k == m.person_.k
     assert np.array_equal(back.delta(c, x, x + 1.0), m.delta(c, x, x + 1.0))
-    auto = BodyShapeModel(ranks=(0, 1, 2), folds=4).fit(template, sub)
-    k = auto.selection_.ranks[int(np.argmin(auto.selection_.rms_m))]
-    assert (auto.person_.k if auto.person_ is not None else 0) == k
+    forced = BodyShapeModel(ranks=(2,), folds=4).fit(template, sub)
+    assert forced.person_.k == 2 and forced.person_.fit.pruned[translations][:, :2].all()
 
 
 def test_assets_without_a_method_read_as_linear(data):
@@ -115,11 +138,11 @@ def test_evaluate_loo_matches_refits_by_hand(data, tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     cv = result["cross_validation"]
     assert cv["folds"] == "leave-one-out" and cv["n_bodies"] == N
+    measured = data[2].measurements_
     for i in (0, 7, 19):
         keep = [j for j in range(N) if j != i]
         rest = BodySet([sub.names[j] for j in keep], [sub.sexes[j] for j in keep], sub.points[keep])
         m = BodyShapeModel(method="linear").fit(template, rest)
-        full = BodyShapeModel(method="linear").fit(template, sub)
-        x = np.array([full.measurements_[p][i] for p in m.parameter_names])
+        x = np.array([measured[p][i] for p in m.parameter_names])
         rms = np.sqrt(np.mean(np.sum((m.synthesize(template, x).points - sub.points[i]) ** 2, axis=1)))
         assert cv["per_body_mm"][sub.names[i]] == pytest.approx(1000 * rms, rel=1e-7)

@@ -74,7 +74,7 @@ def cross_validated_average(model, template: Template, points: np.ndarray, bv: B
         m = BodyShapeModel(**settings)
         m.landmarks_ = model.landmarks_
         m.fit_vectors(template, _subset(bv, train), {k: np.asarray(measurements[k])[train] for k in MEASUREMENT_FIELDS},
-                      [names[i] for i in train], [sexes[i] for i in train])
+                      [names[i] for i in train], [sexes[i] for i in train], select=False)
         for i in test:
             x = np.array([measurements[p][i] for p in m.parameter_names])
             out[i] = np.sum((m.synthesize(template, x).points - points[i]) ** 2, axis=1)

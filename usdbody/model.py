@@ -149,10 +149,11 @@ class BodyShapeModel:
         return self.fit_vectors(template, bv, values, bodies.names, bodies.sexes, progress)
 
     def fit_vectors(self, template: Template, bv: BodyVectors, measurements: Mapping, names, sexes,
-                    progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
+                    progress: Callable[[str], None] | None = None, select: bool = True) -> "BodyShapeModel":
         """fit() from decomposed bodies: bv (n, ...) body vectors, measurements {field: (n,)}; returns self.
 
-        Cross-validation folds reuse one decomposition through this (``usdbody evaluate``).
+        Cross-validation folds reuse one decomposition through this (``usdbody evaluate``);
+        ``select=False`` skips the cross-validation and keeps the first of ``ranks``.
         """
         say = progress or (lambda step: None)
         self._check_parameters()
@@ -176,7 +177,7 @@ class BodyShapeModel:
         fit = fit_wls(x, self.coefficients_, self.weights_, self.parameters, self.pca_.coefficient_names_)
         self.regression_ = prune(fit, self.prune_alpha) if self.prune_alpha is not None else fit
         self.parameters_ = tuple(self._info(p, x[:, i]) for i, p in enumerate(self.parameters))
-        self._select(template, x, say)
+        self._select(template, x, say, select)
         self.template_checksum_ = template_checksum(template)
         self.topology_checksum_ = topology_checksum(template)
         self.body_names_ = tuple(names)
@@ -205,18 +206,24 @@ class BodyShapeModel:
         cols = np.array([q not in self.joint_params_ for q in self.parameters])
         return rows[:, None] & cols[None, :]
 
-    def _select(self, template, x, say) -> None:
+    def _select(self, template, x, say, select: bool = True) -> None:
         """Cross-validate the identity ranks; keep the person model of the best rank, or the linear one."""
-        self.person_ = None
+        self.person_, self.selection_ = None, None
         self.joint_params_ = self._joint_params() if self.method == "person" else self.parameters
-        say("cross-validating")
-        metric = vertex_metric(self, template)
-        fixed = self.fixed_slopes()
-        self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds,
-                                         fixed if fixed.any() else None)
         self.method_ = self.method
+        fixed = self.fixed_slopes()
+        k = int(self.ranks[0])
+        metric = None
+        if select:
+            say("cross-validating")
+            metric = vertex_metric(self, template)
+            self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds,
+                                             fixed if fixed.any() else None)
+            k = self.selection_.best
         if self.method == "person":
-            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, self.selection_.best,
+            if metric is None:
+                metric = vertex_metric(self, template) if k > 0 else np.eye(self.coefficients_.shape[1])
+            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, k,
                                             self.parameters, self.pca_.coefficient_names_,
                                             fixed if fixed.any() else None)
 

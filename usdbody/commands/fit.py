@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 NAME = "fit"
-HELP = "fit the body-shape model (PCA + calibrated weighted regression) on example bodies"
+HELP = "fit the body-shape model (PCA + calibrated weighted regression, person-dependent terms) on example bodies"
 DESCRIPTION = """Fit the paper's modifier model on a correspondence set: measure every body, decompose
 it into a body vector (joint translation and scale through the skinning, plus displacements), fit
 a PCA per component group, calibrate the sample weights (Deville-Sarndal) and regress every PCA
 coefficient on the parameters by weighted least squares.
+
+The model that `modify` uses (--method): `person` (the default) lets stature alone move the
+joints, and lets the slopes depend on the person through parameter x identity interactions whose
+rank is chosen by 10-fold cross-validation on the examples (rank 0, no interactions, when they do
+not pay). `linear` is the paper's model, every coefficient linear in every parameter. The summary
+prints the cross-validated error of both; on held-back MakeHuman twins the person model changes
+one person with about 0.43-0.50 of the unchanged error against 0.60-0.77 for the paper's (README).
 
 --calibrate reweights the sample first (the paper's section 4). Alone it uses the paper's constraint
 'stature_cm~fat_percent=0' (stature and fat % uncorrelated in the weighted sample); it also takes

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 NAME = "modify"
 HELP = "make a person fatter/thinner, change hip-to-waist ratio or stature: animatable variants"
-DESCRIPTION = """Modify a body with the model: for each --variant, b' = E(x_trg) + (b - E(x_src)) in
-the model's body-vector space, so the residual that makes the person who they are is kept.
+DESCRIPTION = """Modify a body with the model: for each --variant, b' = b + (E(x_trg) - E(x_src)) in
+the model's body-vector space (the paper's modifier), so the residual that makes the person who
+they are is kept.
 Parameters a variant does not name keep their source values (measured on the body unless --source
 gives them), and are held there within the --exact tolerances even without --exact. The body keeps
-its ground contact (its lowest point stays at the same height). A model fitted with
-`--method interaction` makes the change depend on the person as well as on the parameters. Each result is rebound: new rest skeleton (template orientations, joints where the
+its ground contact (its lowest point stays at the same height). With a person model (fit's
+default) the change depends on the person as well as on the parameters, and only stature moves
+the joints. Each result is rebound: new rest skeleton (template orientations, joints where the
 modified body vector puts them, no scale), new rest shape, skin weights carried over.
 
 The output's defaultPrim is a SkelRoot with the variant set bodyShape: `original` (the input, the
