@@ -110,6 +110,67 @@ def regression_table(model) -> tuple:
     return header, rows
 
 
+def person_regression_table(model) -> tuple:
+    """(header, rows) like regression_table for the person model's terms (None when the model is linear).
+
+    Terms: the parameters, the identity coordinates ``id<j>`` and the interactions ``<param>*id<j>``.
+    Slopes the model holds at 0 (joint translations on fat % and hip/waist) are 0 in the coefficient
+    column; their standard error, t and p are those of the unrestricted fit.
+    """
+    if model.person_ is None:
+        return None
+    r = model.person_.fit
+    header = ["group", "component", "n", "r2", "f_ratio", "f_p_value", "intercept", "intercept_se"]
+    for p in r.param_names:
+        header += [p, f"{p}_se", f"{p}_t", f"{p}_p"]
+    rows = []
+    for i, name in enumerate(r.response_names):
+        group, index = split_response(name)
+        row = [group, index, int(r.n), r.r2[i], r.f_ratio[i], r.f_p_value[i], r.coef[i, 0], r.se[i, 0]]
+        for j in range(1, r.n_params + 1):
+            row += [r.coef[i, j], r.se[i, j], r.t[i, j], r.p_values[i, j]]
+        rows.append(row)
+    return header, rows
+
+
+def person_markdown(model) -> list:
+    """Markdown lines: which model modify uses, the cross-validation behind it, the new terms' tests."""
+    import numpy as np
+
+    lines = ["", "## The model `modify` uses", ""]
+    sel = model.selection_
+    if model.person_ is None:
+        lines.append("The paper's linear model (`usdbody fit --method linear`): every PCA coefficient is linear "
+                     "in every parameter, and a modification is the same for everyone, "
+                     "b' = b + E(x_trg) − E(x_src).")
+    else:
+        k = model.person_.k
+        lines.append(f"The person model (`usdbody fit`'s default). Only {', '.join(f'`{p}`' for p in model.joint_params_)} "
+                     "moves the joints: in a sample of different people fat % and hip/waist correlate with where "
+                     "the joints sit through other traits, which one person changing weight does not have. "
+                     + (f"The slopes follow the person through {k} identity coordinate{'s' if k > 1 else ''} "
+                        f"(the leading directions of what the linear model leaves unexplained) and their "
+                        f"{k * model.person_.n_params} interactions with the parameters."
+                        if k else "Cross-validation kept no parameter × identity interactions (rank 0)."))
+        if k:
+            r = model.person_.fit
+            p = model.person_.n_params
+            inter = r.p_values[:, 1 + p + k:]
+            lines += ["", f"Of the {inter.size} interaction slopes, {int(np.sum(inter < SIGNIFICANCE))} have "
+                      f"p < {SIGNIFICANCE:g} (`person_regression.csv` holds every term's coefficient, standard "
+                      "error, t and p, and each component's F and R²)."]
+    if sel is not None:
+        lines += ["", f"{sel.folds}-fold cross-validated RMS vertex error of a held-out example given its identity "
+                  "coordinates (how well the model predicts other people, not how it changes one person):", ""]
+        rows = [["linear (paper)", f"{1000 * sel.paper_rms_m:.3f}", "", "yes" if model.person_ is None else ""]]
+        for k, e in zip(sel.ranks, sel.rms_m):
+            kept = model.person_ is not None and model.person_.k == k
+            rows.append([f"person, rank {k}", f"{1000 * e:.3f}", f"{100 * (e / sel.paper_rms_m - 1):+.1f} %",
+                         "yes" if kept else ""])
+        lines.append(markdown_table(["model", "CV error (mm)", "vs linear", "kept"], rows, [False, True, True, False]))
+    return lines
+
+
 def significant_terms(model, kinds, alpha: float = SIGNIFICANCE, top: int = TOP_TERMS) -> tuple:
     """The slopes with p < alpha of components whose group is of one of ``kinds``, by p then name.
 
@@ -233,6 +294,10 @@ FILE_DESCRIPTIONS = {
     "regression.csv": "One row per PCA component: the weighted fit's n, R², overall F and its p-value, then "
                       "the intercept and each parameter's coefficient with standard error, t and p-value "
                       "(the paper's Tables 1-2, unabridged).",
+    "person_regression.csv": "The person model's terms, laid out like regression.csv: parameters, identity "
+                             "coordinates id<j> and interactions <param>*id<j>. Slopes held at 0 (joints on fat "
+                             "% and hip/waist) are 0 in the coefficient column; their standard error, t and p are "
+                             "those of the unrestricted fit.",
 }
 
 
@@ -247,6 +312,10 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     write_csv(out_dir / "calibration.csv", *calibration_table(model))
     write_csv(out_dir / "coefficients.csv", *coefficients_table(model))
     write_csv(out_dir / "regression.csv", *regression_table(model))
+    tables = ["calibration.csv", "coefficients.csv", "regression.csv"]
+    if model.person_ is not None:
+        write_csv(out_dir / "person_regression.csv", *person_regression_table(model))
+        tables.append("person_regression.csv")
     from .plots import figure_names, write_figures
 
     if plots:
@@ -257,8 +326,9 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     lines = model_summary_markdown(model, model_label) + significant_markdown(model)
     lines += ["", "In both tables F = t² is the term's partial F test (1 and "
               f"{model.regression_.df_resid} d.o.f.), which for a one-parameter regression, as in the paper, is "
-              "the regression's F-ratio; R² is that of the component's fit on all parameters.", "",
-              "## Figures", ""]
+              "the regression's F-ratio; R² is that of the component's fit on all parameters."]
+    lines += person_markdown(model)
+    lines += ["", "## Figures", ""]
     for name, text in figures:
         lines += [f"![{name}]({name})", "", f"`{name}`: {text}", ""]
     if not figures:
@@ -268,7 +338,7 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     if skipped:
         lines.append("")
     lines += ["## Files", ""]
-    for name in ("calibration.csv", "coefficients.csv", "regression.csv"):
+    for name in tables:
         lines.append(f"- [`{name}`]({name}): {FILE_DESCRIPTIONS[name]}")
     if model.regression_.alpha is not None:
         lines.append(f"  Pruned slopes (p > {model.regression_.alpha:g}) are 0 there, while their standard error, "
@@ -278,7 +348,7 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     lines += ["", "Floats in the CSV files are written at full precision (Python `repr`, which reads back to "
               "the same float64)."]
     write_text_atomic(out_dir / "report.md", "\n".join(lines) + "\n")
-    files = ["calibration.csv", "coefficients.csv", "regression.csv", *(n for n, _ in figures), "report.md"]
+    files = [*tables, *(n for n, _ in figures), "report.md"]
     # Figures left by an earlier report in the same folder would contradict this one.
     drawn = {n for n, _ in figures}
     for stale in sorted(Path(out_dir).glob("fig_*.png")):
