@@ -1,5 +1,5 @@
-"""`usdbody modify` writing 3 variants (target <= 1.5 s wall, interpreter start included) and the
-compute per variant (target <= 5 ms in-process).
+"""`usdbody modify` writing 3 variants with a .usdc person model (target <= 1.0 s wall, interpreter start
+included) and the compute per variant (decode + ground + rebind, target <= 5 ms in-process).
 
 Run: python benchmarks/bench_modify.py
 """
@@ -41,6 +41,8 @@ with tempfile.TemporaryDirectory() as d:
 
     report("modify + rebind one variant (compute)", best_of(one_variant, repeat=20, number=5), 0.005)
     report("  ... plus measuring the result", best_of(lambda: mod.variant("v", target), repeat=5))
+    report("  ... measuring and holding the unnamed parameters",
+           best_of(lambda: mod.variant("v", target, named={"fat_percent"}), repeat=5))
     cmd = [sys.executable, "-m", "usdbody", "modify", str(model_path), str(SAMPLE / "examples_female.usdc"),
            "--body", "female_007", "--variant", "heavy:fat_percent=35", "--variant", "slim:fat_percent=20",
            "--variant", "tall:stature_cm=175", "--out", str(d / "out.usda")]
@@ -49,4 +51,4 @@ with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
         walls.append(time.perf_counter() - t0)
-    report("usdbody modify, 3 variants, new process (wall)", min(walls), 1.5)
+    report("usdbody modify, 3 variants, new process (wall)", min(walls), 1.0)

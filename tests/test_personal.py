@@ -146,3 +146,22 @@ def test_evaluate_loo_matches_refits_by_hand(data, tmp_path, capsys):
         x = np.array([measured[p][i] for p in m.parameter_names])
         rms = np.sqrt(np.mean(np.sum((m.synthesize(template, x).points - sub.points[i]) ** 2, axis=1)))
         assert cv["per_body_mm"][sub.names[i]] == pytest.approx(1000 * rms, rel=1e-7)
+
+
+def test_modify_holds_ground_and_unnamed_parameters_without_exact(data):
+    from usdbody.bodyvector import rig_body
+    from usdbody.modifier import TOLERANCES, BodyModifier, measure_params
+
+    template, sub, model, _, _ = data
+    body = sub.points[N - 1]
+    rigged = rig_body(template, body, name="b").replace(info={"sex": "female"})
+    mod = BodyModifier(model, template, rigged, "female")
+    target = mod.source + np.array([8.0, 0.0, 0.0])
+    r = mod.variant("heavy", target, named={"fat_percent"})
+    measured = measure_params(model, template, r.shape.points, "female")
+    assert abs(measured[1] - mod.source[1]) <= TOLERANCES["hip_waist_ratio"]
+    assert abs(measured[2] - mod.source[2]) <= TOLERANCES["stature_cm"]
+    assert measured[0] > mod.source[0] + 4.0  # the named one is changed, not iterated
+    assert r.shape.points[:, 1].min() == pytest.approx(body[:, 1].min(), abs=1e-12)
+    same = mod.variant("same", mod.source, named=set())
+    assert np.abs(same.shape.points - body).max() < 1e-6
