@@ -208,8 +208,9 @@ def test_without_matplotlib(models, tmp_path, monkeypatch, capsys):
     out = tmp_path / "rep"
     assert main(["report", str(models["cal"]), "--out", str(out)]) == 0
     stdout = capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == ["calibration.csv", "coefficients.csv", "regression.csv",
-                                                     "report.md"]
+    person = ["person_regression.csv"] if model.person_ is not None else []
+    assert sorted(p.name for p in out.iterdir()) == sorted(["calibration.csv", "coefficients.csv", "regression.csv",
+                                                            "report.md", *person])
     md = (out / "report.md").read_text()
     assert "No figures were drawn." in md
     figs = [f"fig_component_{p}.png" for p in model.parameter_names] + ["fig_calibration.png"]
