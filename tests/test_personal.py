@@ -165,3 +165,21 @@ def test_modify_holds_ground_and_unnamed_parameters_without_exact(data):
     assert r.shape.points[:, 1].min() == pytest.approx(body[:, 1].min(), abs=1e-12)
     same = mod.variant("same", mod.source, named=set())
     assert np.abs(same.shape.points - body).max() < 1e-6
+
+
+def test_bad_settings_and_evaluate_usage_are_refused(data, tmp_path, capsys):
+    from usdbody.errors import ParameterError
+
+    template, sub, _, _, _ = data
+    for kw in ({"method": "quadratic"}, {"ranks": (-1,)}, {"ranks": ()}, {"folds": 1}, {"joint_params": ("neck_cm",)}):
+        with pytest.raises(ParameterError):
+            BodyShapeModel(**kw).fit(template, sub)
+    model_path = tmp_path / "m.usdc"
+    examples = tmp_path / "set.usdc"
+    examples_io.write_examples(template, sub, examples)
+    assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples", str(examples), "--method", "linear",
+                 "--out", str(model_path)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(model_path)]) == 2
+    assert "needs --examples" in capsys.readouterr().err
+    assert main(["evaluate", str(model_path), "--examples", str(examples), "--folds", "1"]) == 2

@@ -124,6 +124,9 @@ class BodyShapeModel:
         if bad:
             raise ParameterError(f"joint parameter {bad[0]!r} is not one of the model's parameters "
                                  f"{', '.join(self.parameters)}")
+        if not self.ranks or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0
+                                 for k in self.ranks):
+            raise ParameterError(f"ranks={self.ranks!r}, expected one or more integers >= 0")
         if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
             raise ParameterError(f"folds={self.folds!r}, expected an integer >= 2")
 

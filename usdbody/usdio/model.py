@@ -6,7 +6,8 @@ Prim tree::
                             parameter names/units/ranges; customData usdbody (fit settings)
         /Data               Scope: usdBody:data:<key> arrays (PCA means/bases/variances,
                             regression coefficients and statistics, calibration, measurements,
-                            landmarks, body names); shapes in each attribute's customData
+                            landmarks, body names; the model method, its cross-validation and
+                            the person model's terms); shapes in each attribute's customData
     /Preview                SkelRoot referencing the template, with BlendShapes on its mesh:
                             displacement mean, displacement PCA bases, rest-shape change per
                             unit of each parameter (weights 0 in /Preview/Skeleton/Sliders)
