@@ -149,8 +149,9 @@ def selection_lines(model) -> list:
         lines.append(f"    {label:<36} {1000 * e:7.3f} mm  {100 * (e / sel.paper_rms_m - 1):+5.1f} %{mark}")
     if model.person_ is not None:
         lines.append(f"  model: person (joints follow {joints}; identity rank {model.person_.k}, chosen by "
-                     f"cross-validation). The cross-validated error is that of predicting other people; the "
-                     f"person model is the default because it changes one person better (README, Limits)")
+                     f"cross-validation)")
+        lines.append("    the errors above are for predicting other people; the person model is the default "
+                     "because it changes one person better (README, Limits of the method)")
     else:
         lines.append("  model: linear (the paper's b' = E(x_trg) + (b - E(x_src)), --method linear)")
     return lines
