@@ -92,7 +92,7 @@ def test_rigged_asset(assets, tmp_path, capsys):
     img = _image(out)
     assert len(_ground_rows(img)) == 4  # two views, a 2-px ground line each
     assert _columns(img, 0) == 1 and _columns(img, 1) == 1
-    assert f"{out}: 1 bodies x 2 views" in capsys.readouterr().out
+    assert f"{out}: 1 body x 2 views" in capsys.readouterr().out
     assert [p.name for p in tmp_path.iterdir()] == ["r.png"]  # no temp file left
 
 
@@ -123,9 +123,9 @@ def test_labels_hold_the_measured_values(assets):
     assert value_label(PARAMS, (38.04, 1.4549, 175.0)) == "fat 38.0 %  hwr 1.45  175.0 cm"
     assert value_label(("waist_cm", "neck_cm"), (80.0, 33.333)) == "waist 80.0 cm  neck 33.3 cm"
     bodies, _, _ = load_preview_bodies(_args(assets["variants"]))
-    assert [b.label for b in bodies] == [
-        "original\nfat 20.0 %  hwr 1.45  160.0 cm", "narrow\nfat 22.0 %  hwr 1.45  162.0 cm",
-        "tall\nfat 23.0 %  hwr 1.45  163.0 cm", "wide\nfat 21.0 %  hwr 1.45  161.0 cm"]
+    assert [b.label for b in bodies] == [  # in the order they were made (usdBody:variantOrder)
+        "original\nfat 20.0 %  hwr 1.45  160.0 cm", "wide\nfat 21.0 %  hwr 1.45  161.0 cm",
+        "narrow\nfat 22.0 %  hwr 1.45  162.0 cm", "tall\nfat 23.0 %  hwr 1.45  163.0 cm"]
 
 
 def test_joints_change_pixels(assets, tmp_path):
@@ -178,7 +178,7 @@ def test_frame_on_every_variant_uses_each_variants_mesh(assets, tiny_template, t
 
     bodies = load_preview_bodies(_args(assets["animated"], frame=5))[0]
     scales = {"original": (1.0, 1.0), "wide": (1.8, 1.0), "narrow": (0.6, 1.0), "tall": (1.0, 1.4)}
-    assert [b.label.split()[0] for b in bodies] == ["original", "narrow", "tall", "wide"]
+    assert [b.label.split()[0] for b in bodies] == list(VARIANTS)  # the order they were made
     for b in bodies:
         mesh = _widened(tiny_template, *scales[b.label.split()[0]]).points
         expected = skin_pose(tiny_template, assets["bend_frames"][5], mesh)
@@ -259,3 +259,25 @@ def test_six_real_variants_side_by_side(tmp_path):
     out = tmp_path / "six.png"
     assert _run(path, "--joints", "--out", out) == 0
     assert _columns(_image(out)) == 6
+
+
+def test_unweighted_root_joint_is_not_drawn(tmp_path):
+    """MakeHuman's Root (at the floor, no skin weight) gets no dot and no bone up to the pelvis."""
+    from types import SimpleNamespace
+
+    from conftest import SAMPLE
+    from usdbody.commands.preview import load_preview_bodies
+    from usdbody.preview import draw_skeleton
+
+    args = SimpleNamespace(file=str(SAMPLE / "template.usda"), body=None, prim=None, variant=None,
+                           all_variants=False, variant_set="bodyShape", frame=None, joints=True)
+    body = load_preview_bodies(args)[0][0]
+    hidden = [i for i, d in enumerate(body.joint_drawn) if not d]
+    assert len(hidden) == 1 and body.joints[hidden[0], 1] < body.points[:, 1].min() + 0.05  # the floor joint
+    # drawing: a bone between a drawn child and a hidden parent leaves its midpoint untouched
+    img = np.zeros((40, 40, 3), dtype=np.uint8)
+    uv = np.array([[5.0, 5.0], [35.0, 35.0]])
+    draw_skeleton(img, uv, np.array([-1, 0]), np.array([False, True]))
+    assert not img[20, 20].any() and not img[5, 5].any() and img[35, 35].any()
+    draw_skeleton(img, uv, np.array([-1, 0]))
+    assert img[20, 20].any()

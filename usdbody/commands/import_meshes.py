@@ -6,16 +6,21 @@ NAME = "import-meshes"
 HELP = "import registered scans (OBJ/PLY in template vertex order) as a correspondence set"
 DESCRIPTION = """Import bodies given as OBJ or PLY files that keep the template's vertex order (read
 with trimesh, never merging or reordering vertices). Faces are checked against the template.
-Each body is named after its file, without the extension.
+Each body is named after its file, without the extension. Mesh files do not record a sex, so
+--sex is required (import each sex into its own set); the set records it per body.
 
 example:
-  usdbody import-meshes --template sample_assets/template.usda scans/*.obj --sex female --out scans.usdc"""
+  usdbody import-meshes --template template scans/*.obj --sex female --out scans.usdc"""
 
 
 def add_arguments(p):
+    from ..samples import input_path
+
     p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
-    p.add_argument("--sex", choices=("female", "male"), default="female", help="sex of every body (default female)")
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
+    p.add_argument("--sex", required=True, choices=("female", "male"),
+                   help="sex of every body: mesh files do not record it, and it picks the body-fat equation")
     p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
@@ -58,5 +63,7 @@ def run(args) -> int:
     check_measurements(measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
                                list(bodies.sexes), names=names), list(args.files))
     examples_io.write_examples(template, bodies, out)
-    print(f"{out}: {len(names)} bodies imported")
+    from ..report import plural
+
+    print(f"{out}: {plural(len(names), 'body')} imported")
     return 0
