@@ -233,7 +233,7 @@ def test_modify_json_agrees_with_measure(ordered, female_model_path, capsys, tmp
     assert doc["blend_shapes"] == sorted(f"{p}_{d}_1sd" for p in doc["source"] for d in ("plus", "minus"))
 
 
-def test_sd_sliders_at_weight_1_are_a_one_sd_modification(ordered, female_model, capsys, tmp_path):
+def test_sd_sliders_at_weight_1_are_a_one_sd_modification(ordered, female_model, sample_template):
     """Weight 1 of <param>_plus_1sd (as UsdSkel applies it) moves the original as modify does for +1 SD."""
     from pxr import Usd
 
@@ -253,19 +253,17 @@ def test_sd_sliders_at_weight_1_are_a_one_sd_modification(ordered, female_model,
     dialled = usd_skinned_points(stage, root.GetPath().AppendChild("Body"))
     info = stage.GetPrimAtPath(root.GetPath().AppendPath("Body/BlendShapes/fat_percent_plus_1sd")).GetCustomData()
     assert info["usdbody"]["change_per_weight"] == pytest.approx(std["fat_percent"])
-    # modify's own +1 SD variant, no --exact: the same linear step in the model
-    assert main(["measure", str(ordered), "--variant", "original", "--json"]) == 0
-    src = _json(capsys, "usdbody.measure/1")["bodies"][0]
-    out = tmp_path / "up.usda"
-    assert main(["modify", str(_model_of(ordered)), EXAMPLES, "--body", "female_007", "--source",
-                 f"fat_percent={src['fat_percent']!r}", "--variant",
-                 f"up:fat_percent={src['fat_percent'] + std['fat_percent']!r}", "--out", str(out)]) == 0
+    # the model's own +1 SD step (modify's variant before it holds the ground contact and the
+    # parameters the variant does not name, issue #16)
+    from usdbody.modifier import BodyModifier
     from usdbody.usdio.bodies import read_variant
 
-    up_stage = Usd.Stage.Open(str(out))
-    up = read_variant(up_stage, up_stage.GetDefaultPrim(), "up").points
-    orig = read_variant(up_stage, up_stage.GetDefaultPrim(), "original").points
-    np.testing.assert_allclose(dialled - rest, up - orig, atol=2e-5)
+    orig_body = read_variant(stage, root, "original")
+    mod = BodyModifier(female_model, sample_template, orig_body, "female")
+    target = mod.source.copy()
+    target[list(female_model.parameter_names).index("fat_percent")] += std["fat_percent"]
+    step = mod.step_for(target).points
+    np.testing.assert_allclose(dialled - rest, step - orig_body.points, atol=2e-5)
     assert np.abs(dialled - rest).max() > 5e-3  # one SD of fat moves the surface visibly
 
 

@@ -124,13 +124,18 @@ class BodyModifier:
         else:
             self.source = np.asarray(source, float)
 
-    def shape_for(self, requested: np.ndarray):
-        """The modified Shape for the model request (p,), standing where the body stands."""
+    def step_for(self, requested: np.ndarray):
+        """The model's own step to the request (p,): the Shape the blend-shape sliders give, before
+        the ground contact is held."""
         with np.errstate(over="ignore", invalid="ignore"):
             shape = self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
         if not np.isfinite(shape.points).all():
             raise ParameterError(f"targets {np.asarray(requested).tolist()} give a body with non-finite points")
-        return hold_ground(shape, self.ground)
+        return shape
+
+    def shape_for(self, requested: np.ndarray):
+        """The modified Shape for the model request (p,), standing where the body stands."""
+        return hold_ground(self.step_for(requested), self.ground)
 
     @property
     def ground(self) -> float:
