@@ -102,12 +102,13 @@ def female_set(sample_template):
 
 @pytest.fixture(scope="session")
 def female_model_path(tmp_path_factory):
-    """The female model fitted by the CLI with the paper's calibration, written as USD once per session."""
+    """The female paper model (--method linear) fitted by the CLI with the paper's calibration, written as USD
+    once per session (tests/test_personal.py covers the default person model)."""
     from usdbody.cli import main
 
     out = tmp_path_factory.mktemp("model") / "female.usdc"
     assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples",
-                 str(SAMPLE / "examples_female.usdc"), "--calibrate", "--out", str(out)]) == 0
+                 str(SAMPLE / "examples_female.usdc"), "--calibrate", "--method", "linear", "--out", str(out)]) == 0
     return out
 
 

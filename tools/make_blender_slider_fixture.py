@@ -6,7 +6,7 @@ this script at usdbody's CLI (see tools/make_blender_fixtures.py):
     python3.11 -m venv .venv-blender && .venv-blender/bin/pip install bpy==5.0.1
     .venv-blender/bin/python tools/make_blender_slider_fixture.py --usdbody .venv/bin/usdbody
 
-It fits the sample women's model with the paper's calibration (as tests/conftest.py does), rigs
+It fits the sample women's paper model (--method linear) with its calibration (as tests/conftest.py does), rigs
 female_007, runs `usdbody modify` with one variant, and imports the result into an empty Blender
 scene (File > Import > Universal Scene Description, defaults). It records the mesh's shape keys
 (names in order, slider_min, slider_max), and for fat_percent_plus_1sd: the key's offsets from
@@ -39,7 +39,7 @@ def make_asset(usdbody: str, work: Path) -> Path:
         subprocess.run([usdbody, *map(str, argv)], check=True)
 
     run("fit", "--template", SAMPLE / "template.usda", "--examples", SAMPLE / "examples_female.usdc",
-        "--calibrate", "--out", model)
+        "--calibrate", "--method", "linear", "--out", model)
     run("modify", model, SAMPLE / "examples_female.usdc", "--body", BODY, "--variant", "heavy:fat_percent=30",
         "--template", SAMPLE / "template.usda", "--out", shapes)
     return shapes

@@ -23,22 +23,27 @@ DESCRIPTION = """Tell how good a model from `usdbody fit` is on bodies of your o
 error lives; needs matplotlib, the plots extra). --json prints the same JSON instead of the text.
 
 example:
-  usdbody evaluate female_model.usdc --examples sample_assets/examples_female.usdc --out female_eval
+  usdbody evaluate female_model.usdc --examples examples_female --out female_eval
   usdbody evaluate female_model.usdc --pairs light.usdc heavy.usdc --json"""
 
 LOO_MAX = 120
 
 
 def add_arguments(p):
+    from ..samples import input_path
+
     p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
-    p.add_argument("--examples", metavar="SET", help="correspondence set for cross-validation and the parameter test")
-    p.add_argument("--pairs", nargs=2, metavar=("A_SET", "B_SET"), help="the same people in two states")
+    p.add_argument("--examples", metavar="SET", type=input_path,
+                   help="correspondence set (or a sample's name) for cross-validation and the parameter test")
+    p.add_argument("--pairs", nargs=2, metavar=("A_SET", "B_SET"), type=input_path,
+                   help="the same people in two states")
     p.add_argument("--folds", type=int, metavar="K", help=f"k-fold instead of leave-one-out (default: LOO up to "
                                                           f"{LOO_MAX} bodies, else 10)")
     p.add_argument("--param-bodies", type=int, default=10, metavar="N",
                    help="bodies used in the parameter test (default 10; 0 skips it)")
     p.add_argument("--exact", action="store_true", help="identity test with modify --exact")
-    p.add_argument("--template", metavar="T", help="template asset (default: the one the model references)")
+    p.add_argument("--template", metavar="T", type=input_path,
+                   help="template asset (default: the one the model references)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--out", metavar="DIR", help="write evaluation.json and the error maps here")
 
