@@ -183,3 +183,21 @@ def test_bad_settings_and_evaluate_usage_are_refused(data, tmp_path, capsys):
     assert main(["evaluate", str(model_path)]) == 2
     assert "needs --examples" in capsys.readouterr().err
     assert main(["evaluate", str(model_path), "--examples", str(examples), "--folds", "1"]) == 2
+
+
+def test_holding_that_cannot_converge_keeps_the_closest_iterate(data, monkeypatch):
+    import usdbody.modifier as modifier
+    from usdbody.bodyvector import rig_body
+    from usdbody.errors import ComputationError
+
+    template, sub, model, _, _ = data
+    rigged = rig_body(template, sub.points[2], name="b").replace(info={"sex": "female"})
+    mod = modifier.BodyModifier(model, template, rigged, "female")
+    monkeypatch.setattr(modifier, "TOLERANCES", {p: 1e-12 for p in model.parameter_names})
+    monkeypatch.setattr(modifier, "MAX_ITERATIONS", 2)
+    target = mod.source + np.array([5.0, 0.0, 0.0])
+    r = mod.variant("heavy", target, named={"fat_percent"})  # no exception: holding is best effort
+    first = modifier.measure_params(model, template, mod.shape_for(target).points, "female")
+    assert np.max(np.abs(r.measured - target)[1:]) <= np.max(np.abs(first - target)[1:])
+    with pytest.raises(ComputationError, match="--exact"):
+        mod.variant("heavy", target, exact=True)

@@ -161,16 +161,28 @@ class BodyModifier:
             np.array([named is not None and p not in named for p in self.model.parameter_names])
         if held.any():
             tol = self.tolerances(target)
+
+            def miss(m):
+                return float(np.max(np.where(held, np.abs(m - target) / tol, 0.0)))
+
+            best = (miss(measured), shape, measured, requested, 0)
             # Fixed-point on the request: measured responds to requested with a slope near 1.
             while np.any(held & (np.abs(measured - target) > tol)):
                 if iterations >= MAX_ITERATIONS:
+                    if not exact:
+                        # Holding is a courtesy, not a request: keep the closest iterate (modify warns
+                        # when a value still misses by more than its guard allows).
+                        _, shape, measured, requested, iterations = best
+                        break
                     reached = ", ".join(f"{p}={m:.4g} (target {t:.4g})"
                                         for p, m, t in zip(self.model.parameter_names, measured, target))
-                    raise ComputationError(f"{'--exact' if exact else 'holding unnamed parameters'}: variant {name} did not converge in {MAX_ITERATIONS} "
+                    raise ComputationError(f"--exact: variant {name} did not converge in {MAX_ITERATIONS} "
                                            f"iterations; reached {reached}")
                 requested = requested + np.where(held, target - measured, 0.0)
                 shape = self.shape_for(requested)
                 measured = measure_params(self.model, self.template, shape.points, self.sex)
                 iterations += 1
+                if miss(measured) < best[0]:
+                    best = (miss(measured), shape, measured, requested, iterations)
         rebound = rebind(self.rigged, shape.points, shape.joints, name=self.rigged.name)
         return VariantResult(name, rebound, np.array(target, float), measured, requested, iterations)
