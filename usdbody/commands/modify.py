@@ -4,10 +4,14 @@ from __future__ import annotations
 
 NAME = "modify"
 HELP = "make a person fatter/thinner, change hip-to-waist ratio or stature: animatable variants"
-DESCRIPTION = """Modify a body with the model: for each --variant, b' = E(x_trg) + (b - E(x_src)) in
-the model's body-vector space, so the residual that makes the person who they are is kept.
+DESCRIPTION = """Modify a body with the model: for each --variant, b' = b + (E(x_trg) - E(x_src)) in
+the model's body-vector space (the paper's modifier), so the residual that makes the person who
+they are is kept.
 Parameters a variant does not name keep their source values (measured on the body unless --source
-gives them). Each result is rebound: new rest skeleton (template orientations, joints where the
+gives them), and are held there within the --exact tolerances even without --exact. The body keeps
+its ground contact (its lowest point stays at the same height). With a person model (fit's
+default) the change depends on the person as well as on the parameters, and only stature moves
+the joints. Each result is rebound: new rest skeleton (template orientations, joints where the
 modified body vector puts them, no scale), new rest shape, skin weights carried over.
 
 The output's defaultPrim is a SkelRoot with the variant set bodyShape: `original` (the input, the
@@ -118,8 +122,8 @@ def run(args) -> int:
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]
     results, missed = [], {}
-    for (n, _), x in zip(specs, targets):
-        r = modifier.variant(n, x, exact=args.exact)
+    for (n, values), x in zip(specs, targets):
+        r = modifier.variant(n, x, exact=args.exact, named=set(values))
         missed[n] = warn_missed(f"variant {n}", params, r.target, r.measured, model.parameters_)
         results.append(r)
         variants.append(ShapeVariant(n, r.shape, params, tuple(r.target), tuple(modifier.source), tuple(r.measured),
