@@ -162,7 +162,7 @@ class BodyShapeModel:
         self.measurements_ = {f: np.asarray(measurements[f], dtype=np.float64) for f in MEASUREMENT_FIELDS}
         say("PCA")
         self.pca_ = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
-        coeffs, _ = self.pca_.transform(bv)
+        coeffs, _ = self.pca_.transform(bv, residual=False)  # fitting needs no residual
         self.coefficients_ = self.pca_.stack_coefficients(coeffs)
         say("calibrating")
         if self.calibration:

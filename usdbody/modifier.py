@@ -53,8 +53,9 @@ def parse_variant_spec(spec: str) -> tuple:
 
 
 def measure_params(model: BodyShapeModel, template: Template, points: np.ndarray, sex: str) -> np.ndarray:
-    """(p,) model parameters measured on one body."""
-    m = measure(points[None], template.face_vertex_counts, template.face_vertex_indices, [sex], model.landmarks_)
+    """(p,) model parameters measured on one body (only the girths they need are measured)."""
+    m = measure(points[None], template.face_vertex_counts, template.face_vertex_indices, [sex], model.landmarks_,
+                fields=model.parameter_names)
     return np.array([m.column(p)[0] for p in model.parameter_names], dtype=np.float64)
 
 
