@@ -51,6 +51,12 @@ def worker() -> None:
                                     number=10),
         "rebind_ms": 1e3 * best_of(lambda: rebind(rigged, shape.points, shape.joints), repeat=10, number=10),
     }
+    try:  # since issue 16, modify holds the parameters a variant does not name (more measuring)
+        held = mod.variant("v", target, named={"fat_percent"})
+        out["held_ms"] = 1e3 * best_of(lambda: mod.variant("v", target, named={"fat_percent"}), repeat=10, number=5)
+        out["held_iterations"] = held.iterations
+    except TypeError:
+        pass
     print(json.dumps(out))
 
 
@@ -78,6 +84,10 @@ def main() -> None:
             line += f" {best['base'][k]:7.2f} ms {best['now'][k] / best['base'][k]:8.3f}x"
         print(line)
     print(f"(--exact took {iters} iteration(s) after the first try)")
+    if "held_ms" in runs["now"][0]:
+        held = min(r["held_ms"] for r in runs["now"])
+        print(f"as modify runs it, holding the parameters the variant does not name: {held:.2f} ms "
+              f"({runs['now'][0]['held_iterations']} iteration(s))")
     v, e = best["now"]["variant_ms"], best["now"]["exact_ms"]
     print(f"decode + measure + rebind: {v:.2f} ms (goal <= {GOAL_MS:g} ms: {'OK' if v <= GOAL_MS else 'OVER'}); "
           f"--exact {e:.2f} ms (goal <= {GOAL_EXACT_MS:g} ms: {'OK' if e <= GOAL_EXACT_MS else 'OVER'})")
