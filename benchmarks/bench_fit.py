@@ -1,4 +1,4 @@
-"""`usdbody fit` on N = 1000 bodies: at most 8 s, whole command. Plain script.
+"""`usdbody fit` on N = 1000 bodies: at most 8 s, whole command (default model and --method linear). Plain script.
 
 The 1000 women come from ``usdbody population --count 1000 --sex female --seed 1`` (generated
 once per run, not timed; ``--source`` or ``$USDBODY_MAKEHUMAN`` for a full MakeHuman set, else
@@ -71,22 +71,27 @@ def main() -> None:
                         str(SAMPLE / "template.usda"), "--out", str(examples)], check=True, capture_output=True)
         print(f"generated {args.count} bodies in {time.perf_counter() - t0:.1f} s (not timed)")
 
-        def fit(out):
+        def fit(out, *extra):
             return [sys.executable, "-m", "usdbody", "fit", "--template", str(SAMPLE / "template.usda"),
-                    "--examples", str(examples), "--out", str(d / out)]
+                    "--examples", str(examples), "--out", str(d / out), *extra]
 
-        now, base = [], []
+        now, linear, base = [], [], []
         for i in range(args.rounds):
             now.append(run(fit(f"m{i}.usdc")))
+            # The paper's model: what the base commit fits (the default person model of issue 16
+            # adds a cross-validated choice of its identity rank).
+            linear.append(run(fit(f"l{i}.usdc", "--method", "linear")))
             if tree is not None:
                 base.append(run(fit(f"b{i}.usdc"), dict(os.environ, PYTHONPATH=str(tree))))
     t = min(now)
-    print(f"usdbody fit, N = {args.count}, whole command: {t:.2f} s (goal <= {GOAL_S:g} s: "
+    print(f"usdbody fit, N = {args.count}, whole command (default person model): {t:.2f} s (goal <= {GOAL_S:g} s: "
           f"{'OK' if t <= GOAL_S else 'OVER'})")
+    t = min(linear)
+    print(f"usdbody fit --method linear (the base commit's model): {t:.2f} s")
     if base:
         b = min(base)
         r = t / b
-        print(f"  base commit: {b:.2f} s; now/base {r:.3f}x; idle-machine estimate "
+        print(f"  base commit: {b:.2f} s; linear now/base {r:.3f}x; idle-machine estimate "
               f"{r * ISSUE_BASE_S[0]:.1f}-{r * ISSUE_BASE_S[1]:.1f} s (goal ratio <= {GOAL_S / ISSUE_BASE_S[1]:.2f}"
               f"-{GOAL_S / ISSUE_BASE_S[0]:.2f})")
 
