@@ -16,12 +16,21 @@ class ShapePrior:
     mean : (n, 3) float64 metres ; basis : (K, n, 3) float64, orthonormal rows (flattened)
     sd : (K,) float64 metres, the components' standard deviations
     source : str, where it came from (for provenance)
+    init : (F + 1, K) float64 or None, a linear map from [1, features] (see :func:`features`) to
+        coefficients, learned on the examples: a starting shape from a scan's stature and depth
     """
 
     mean: np.ndarray
     basis: np.ndarray
     sd: np.ndarray
     source: str = ""
+    init: np.ndarray | None = None
+
+    def initial_coefficients(self, feats: np.ndarray) -> np.ndarray:
+        """(K,) starting coefficients for a body with these features (zeros without a learned map)."""
+        if self.init is None:
+            return np.zeros(self.n_components)
+        return np.concatenate([[1.0], np.asarray(feats, dtype=np.float64)]) @ self.init
 
     @property
     def n_components(self) -> int:
@@ -51,7 +60,24 @@ def fit_prior(points: np.ndarray, n_components: int = 40, source: str = "") -> S
     flip = np.sign(vt[np.arange(k), np.argmax(np.abs(vt), axis=1)])
     vt = vt * flip[:, None]
     sd = s[:k] / np.sqrt(max(n_bodies - 1, 1))
-    return ShapePrior(mean, vt.reshape(k, n_vertices, 3), sd, source)
+    coef = x @ vt.T  # (N, K)
+    feats = np.stack([features(p) for p in points])
+    design = np.concatenate([np.ones((n_bodies, 1)), feats], axis=1)
+    # Ridge keeps the map tame on small sets; the features are in metres.
+    init = np.linalg.solve(design.T @ design + 1e-4 * np.diag([0.0] + [1.0] * feats.shape[1]), design.T @ coef)
+    return ShapePrior(mean, vt.reshape(k, n_vertices, 3), sd, source, init)
+
+
+def features(points: np.ndarray) -> np.ndarray:
+    """Rigid-invariant size of a standing body: (stature, front-to-back depth), metres.
+
+    Depth is the extent along the footprint's minor principal axis, so it does not depend on the
+    heading, and with arms a few degrees from the dress pose it barely changes.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    xz = p[:, [0, 2]] - p[:, [0, 2]].mean(axis=0)
+    _, evecs = np.linalg.eigh(np.cov(xz.T))
+    return np.array([np.ptp(p[:, 1]), np.ptp(xz @ evecs[:, 0])])
 
 
 def prior_from_basis(mean: np.ndarray, directions: np.ndarray, source: str = "") -> ShapePrior:

@@ -25,6 +25,7 @@ class RegistrationSettings:
     coarse_samples: int = 4000   # scan samples used while choosing the heading
     fit_vertices: int = 5000     # model vertices used in the final statistical fit
     rigid_cutoffs: tuple = (0.2, 0.15, 0.1, 0.08)
+    limb_cutoffs: tuple = (0.15, 0.1, 0.08)
     shape_cutoffs: tuple = (0.1, 0.07, 0.05, 0.04, 0.03, 0.03, 0.02, 0.02)
     pose_cutoffs: tuple = (0.03, 0.02, 0.02, 0.02, 0.02, 0.02)
     refine_cutoffs: tuple = (0.02, 0.015, 0.01, 0.01)
@@ -79,6 +80,7 @@ class Registration:
     quality: Quality
     heading_deg: float
     candidates: tuple = ()
+    history: tuple = ()
 
 
 def _placement_matrix(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -121,19 +123,27 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     area_w = np.zeros(len(scan.points))
     np.add.at(area_w, scan.triangles.ravel(), np.repeat(scan.face_areas / 3, 3))
 
+    from .prior import features
+
+    # A starting shape of the scan's stature and depth (prior.init), placed by floor and footprint.
+    c0 = np.clip(prior.initial_coefficients(features(scan.points[rows])), -3 * prior.sd, 3 * prior.sd)
+    start_shape = prior.shape(c0)
     if landmarks is not None:
         lv, lq = np.asarray(landmarks[0], dtype=np.int64), np.asarray(landmarks[1], dtype=np.float64)
-        starts = [_kabsch(prior.mean[lv], lq)]
+        starts = [_kabsch(start_shape[lv], lq)]
     else:
         lv = None
-        starts = candidate_placements(scan.points, area_w, prior.mean, settings.headings)
+        starts = candidate_placements(scan.points, area_w, start_shape, settings.headings)
     coarse = StatisticalFit(prior, skin, tris, settings.fit, vertex_subset=coarse_vertices,
                             landmarks=None if lv is None else (lv, lq))
     tried = []
     for rot, trans in starts:
-        st = FitState(np.zeros(k), np.broadcast_to(np.eye(3), (m, 3, 3)).copy(), rot, trans)
-        # Placement alone first, then shape: a free pose this early trades itself against the shape.
+        st = FitState(c0.copy(), np.broadcast_to(np.eye(3), (m, 3, 3)).copy(), rot, trans)
+        # Placement alone first, then limbs, then shape alone: a free pose and shape together this early
+    # trade against each other.
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.rigid_cutoffs, shape=False, pose=False)
+        # Limbs far from the dress pose are found with the mean shape, before the shape moves.
+        st = coarse.run(st, scan, coarse_rows, cutoffs=settings.limb_cutoffs, shape=False, pose=True)
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.shape_cutoffs, shape=True, pose=False)
         y = coarse.evaluate(st)["y"]
         tried.append((symmetric_distance(y, scan, coarse_rows), st))
@@ -160,7 +170,8 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     heading = float(np.degrees(np.arctan2(fwd[0], fwd[2])))
     return Registration(points=rest, posed=refined, placement=_placement_matrix(best.rotation, best.translation),
                         coefficients=best.coefficients.copy(), pose=rotation_vector(best.local), quality=quality,
-                        heading_deg=heading, candidates=tuple(float(s) for s in scores))
+                        heading_deg=heading, candidates=tuple(float(s) for s in scores),
+                        history=tuple(best.history))
 
 
 def measure_quality(body: np.ndarray, scan: Surface, scan_rows: np.ndarray) -> Quality:

@@ -37,7 +37,7 @@ class FitSettings:
 
     shape_weight: float = 0.02      # pull of one component SD, relative to a mean squared residual of noise^2
     pose_sd_deg: float = 10.0       # prior SD of each posed joint's rotation
-    pose_weight: float = 0.02
+    pose_weight: float = 0.2
     noise: float = 0.004            # m, residual scale of the data term
     tangential: float = 0.2         # weight of the point-to-point part next to point-to-plane
     normal_agreement: float = 0.2   # cos of the largest angle between matched normals
@@ -140,21 +140,23 @@ class StatisticalFit:
             state.cost = np.inf
             return state
         uniq, inv = np.unique(verts, return_inverse=True)
-        jac_u = self._jacobian(state, ev, uniq)
-        jac = jac_u[inv]  # (r, 3, P)
+        jac = self._jacobian(state, ev, uniq)  # (u, 3, P)
         res = ev["y"][verts] - q  # (r, 3)
         rn = np.einsum("ij,ij->i", res, n)
         # Cauchy weights on the normal residual, on top of the cutoff.
         robust = 1.0 / (1.0 + (rn / (0.5 * cutoff)) ** 2)
         ww = w * robust / s.noise ** 2
-        jn = np.einsum("ra,rap->rp", n, jac)
-        h = (jn * ww[:, None]).T @ jn
-        g = (jn * ww[:, None]).T @ rn
-        jt = jac.reshape(-1, jac.shape[2])
-        wt = np.repeat(ww, 3) * s.tangential ** 2
-        h += (jt * wt[:, None]).T @ jt
-        g += (jt * wt[:, None]).T @ res.ravel()
-        data_cost = float(np.sum(ww * rn ** 2) + np.sum(wt * res.ravel() ** 2))
+        # Per residual the metric is w (n n^T + a^2 I); summed per model vertex it is one 3x3 each.
+        metric = ww[:, None, None] * (n[:, :, None] * n[:, None, :] + s.tangential ** 2 * np.eye(3))
+        m_v = np.zeros((len(uniq), 3, 3))
+        np.add.at(m_v, inv, metric)
+        mr = np.einsum("rab,rb->ra", metric, res)
+        g_v = np.zeros((len(uniq), 3))
+        np.add.at(g_v, inv, mr)
+        mj = np.einsum("vab,vbp->vap", m_v, jac)
+        h = jac.reshape(-1, jac.shape[2]).T @ mj.reshape(-1, jac.shape[2])
+        g = np.einsum("vap,va->p", jac, g_v)
+        data_cost = float(np.sum(mr * res))
         if self.landmarks is not None:
             lv, lq = self.landmarks
             jl = self._jacobian(state, ev, lv).reshape(-1, jac.shape[2])

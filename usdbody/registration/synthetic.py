@@ -86,3 +86,37 @@ def make_scan(points, counts, indices, rng: np.random.Generator, *, pitch: float
     # The floor is where the soles were, not the lowest remaining point.
     trans[1] = -(np.asarray(points)[:, 1].min())
     return base + trans, f, rot, trans
+
+
+def raise_arms(template, points: np.ndarray, degrees: float) -> np.ndarray:
+    """The body (template order, dress pose) with both upper arms raised by ``degrees`` in the frontal plane.
+
+    Rigged with usdbody's own rig_body and posed with UsdSkel-convention skinning
+    (usdbody.skinning), independently of the registration's posing code.
+    Returns (n, 3) float64.
+    """
+    from ..bodyvector import rig_body
+    from ..skinning import forward_kinematics, local_from_world, skin_pose
+
+    rig = rig_body(template, points)
+    world = forward_kinematics(rig.rig.rest_transforms, rig.rig.parents)
+    names = rig.rig.joint_names
+    for side in ("l", "r"):
+        j = names.index(f"upperarm_{side}")
+        hand = world[names.index(f"hand_{side}"), 3, :3]
+        pivot = world[j, 3, :3]
+        # About the forward (Z) axis, in the direction that lifts the hand.
+        theta = np.radians(degrees) * (1.0 if hand[0] > pivot[0] else -1.0)
+        c, s = np.cos(theta), np.sin(theta)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # column-vector rotation
+        about = np.eye(4)
+        about[:3, :3] = rot.T  # row-vector form
+        about[3, :3] = pivot - pivot @ rot.T
+        # Rotate the arm's subtree in world space: world'[k] = world[k] @ about for k in it.
+        sub = np.zeros(len(names), bool)
+        sub[j] = True
+        for k in range(j + 1, len(names)):
+            sub[k] = rig.rig.parents[k] >= 0 and sub[rig.rig.parents[k]]
+        world[sub] = world[sub] @ about
+    local = local_from_world(world, rig.rig.parents)
+    return skin_pose(rig, local)
