@@ -21,6 +21,7 @@ COMMANDS = (
     "validate",
     "population",
     "import_meshes",
+    "register",
     "measure",
     "rig",
     "fit",

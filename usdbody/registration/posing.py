@@ -18,11 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Joints the fit may turn (by leaf name, when the template has them): the limbs, spine, neck and
-# head. Fingers and toes stay at the dress pose; the pelvis is covered by the rigid placement.
-POSED_JOINTS = ("spine_01", "spine_02", "spine_03", "neck_01", "head", "clavicle_l", "upperarm_l", "lowerarm_l",
-                "hand_l", "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r", "thigh_l", "calf_l", "foot_l",
-                "thigh_r", "calf_r", "foot_r")
+# Joints the fit may turn (by leaf name, when the template has them): the limbs. Posture of the
+# spine, neck and head varies between people and the shape prior carries it; turning those joints
+# too lets the pose absorb shape, which unposing then gets wrong. Fingers and toes stay at the
+# dress pose; the pelvis is covered by the rigid placement.
+POSED_JOINTS = ("upperarm_l", "lowerarm_l", "hand_l", "upperarm_r", "lowerarm_r", "hand_r",
+                "thigh_l", "calf_l", "foot_l", "thigh_r", "calf_r", "foot_r")
 
 
 def rotation_matrix(rotvec: np.ndarray) -> np.ndarray:

@@ -28,8 +28,8 @@ class RegistrationSettings:
     limb_cutoffs: tuple = (0.15, 0.1, 0.08)
     shape_cutoffs: tuple = (0.1, 0.07, 0.05, 0.04, 0.03, 0.03, 0.02, 0.02)
     pose_cutoffs: tuple = (0.03, 0.02, 0.02, 0.02, 0.02, 0.02)
-    refine_cutoffs: tuple = (0.02, 0.015, 0.01, 0.01)
-    smoothness: float = 4.0
+    refine_cutoffs: tuple = (0.015, 0.01)
+    smoothness: float = 20.0
     seed: int = 0                # scan subsampling (fixed: same scan, same result)
 
     def as_dict(self) -> dict:
@@ -70,6 +70,8 @@ class Registration:
     placement : (4, 4) USD row-vector matrix taking scan points into the template frame
     coefficients : (K,) prior coefficients ; pose : (m, 3) rotation vectors of the fitted pose
     heading_deg : the scan's heading about the up axis relative to the template
+    candidates : the heading candidates' scores (symmetric mean distance, m) ; history : fit iterations
+    posed_joints : ((joint index, name), ...) of the joints whose rotation was fitted
     """
 
     points: np.ndarray
@@ -81,6 +83,7 @@ class Registration:
     heading_deg: float
     candidates: tuple = ()
     history: tuple = ()
+    posed_joints: tuple = ()
 
 
 def _placement_matrix(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -93,7 +96,8 @@ def _placement_matrix(rotation: np.ndarray, translation: np.ndarray) -> np.ndarr
 
 def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarray, prior: ShapePrior, *,
                      settings: RegistrationSettings | None = None, landmarks: tuple | None = None,
-                     where: str = "scan", check: bool = True) -> Registration:
+                     where: str = "scan", check: bool = True, mesh_scale: float = 1.0,
+                     mesh_up: str = "y") -> Registration:
     """Register a scan (metres, up = +Y, standing at any heading and place) to the template.
 
     template : usdbody.types.Template (topology, skin weights, hierarchy, joint regressor)
@@ -101,12 +105,15 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     prior : ShapePrior in the template's order and frame
     landmarks : optional (template vertex indices (L,), scan points (L, 3)) known to correspond
     check : apply the body-likeness rules (ScanError when they fail)
+    mesh_scale, mesh_up : how the caller converted the file (only to word the hints of those errors)
     """
     settings = settings or RegistrationSettings()
     scan_points = np.asarray(scan_points, dtype=np.float64)
     scan_triangles = np.asarray(scan_triangles, dtype=np.int64).reshape(-1, 3)
     checks.check_mesh(scan_points, scan_triangles, where)
     if check:
+        checks.check_upright(scan_points, where, mesh_up)
+        checks.check_units(scan_points, where, mesh_scale)
         checks.check_footprint(scan_points, where)
     from ..meshfiles import fan_triangles
 
@@ -171,7 +178,8 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     return Registration(points=rest, posed=refined, placement=_placement_matrix(best.rotation, best.translation),
                         coefficients=best.coefficients.copy(), pose=rotation_vector(best.local), quality=quality,
                         heading_deg=heading, candidates=tuple(float(s) for s in scores),
-                        history=tuple(best.history))
+                        history=tuple(best.history),
+                        posed_joints=tuple((int(j), template.rig.joint_names[j]) for j in skin.posed))
 
 
 def measure_quality(body: np.ndarray, scan: Surface, scan_rows: np.ndarray) -> Quality:

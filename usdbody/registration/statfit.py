@@ -37,7 +37,7 @@ class FitSettings:
 
     shape_weight: float = 0.02      # pull of one component SD, relative to a mean squared residual of noise^2
     pose_sd_deg: float = 10.0       # prior SD of each posed joint's rotation
-    pose_weight: float = 0.2
+    pose_weight: float = 0.5
     noise: float = 0.004            # m, residual scale of the data term
     tangential: float = 0.2         # weight of the point-to-point part next to point-to-plane
     normal_agreement: float = 0.2   # cos of the largest angle between matched normals
