@@ -141,7 +141,7 @@ def run(args) -> int:
             scan = read_scan(f, args.mesh_scale, args.mesh_up)
         except InputError as exc:
             failures[Path(f).stem] = str(exc)
-            print(f"usdbody register: error: {exc}", file=sys.stderr)
+            report_failure(exc, len(args.scans))
             continue
         scans[scan.name] = scan
         lm = given.get(scan.name, given.get(""))
@@ -174,9 +174,8 @@ def run(args) -> int:
     ok_names, ok_points, provenance, report = [], [], [], []
     for name, res in results:
         if isinstance(res, UsdBodyError):
-            msg = str(res)
-            failures[name] = msg
-            print(f"usdbody register: error: {msg}", file=sys.stderr)
+            failures[name] = str(res)
+            report_failure(res, len(args.scans))
             continue
         scan = scans[name]
         prov = provenance_of(scan, res, prior, settings, args)
@@ -189,6 +188,8 @@ def run(args) -> int:
     if failures and (not args.skip_bad or not ok_names):
         if args.json:
             print(json.dumps({"written": None, "scans": report}, indent=2, sort_keys=True))
+        if len(args.scans) == 1:
+            raise InputError(next(iter(failures.values())))
         bad = ", ".join(sorted(failures))
         raise InputError(f"{len(failures)} of {len(args.scans)} scans could not be registered ({bad}); nothing "
                          f"written" + ("" if len(failures) == len(args.scans) else " (--skip-bad writes the others)"))
@@ -205,8 +206,16 @@ def run(args) -> int:
             print(f"{p['source_file']}: mean {q['surface_distance_mean_mm']:.1f} mm, p95 "
                   f"{q['surface_distance_p95_mm']:.1f} mm to the scan; {100 * q['scan_share_used']:.0f} % of the "
                   f"scan used; heading {p['placement']['heading_deg']:.0f} deg")
-        print(f"{out}: {len(ok_names)} bodies registered" + (f", {len(failures)} skipped" if failures else ""))
+        print(f"{out}: {len(ok_names)} {'body' if len(ok_names) == 1 else 'bodies'} registered" + (f", {len(failures)} skipped" if failures else ""))
     return 0
+
+
+def report_failure(exc, n_scans: int) -> None:
+    """One stderr line per failed scan of a batch (a single scan's error is the command's own line)."""
+    import sys
+
+    if n_scans > 1:
+        print(f"usdbody register: error: {exc}", file=sys.stderr)
 
 
 def provenance_of(scan, res, prior, settings, args) -> dict:

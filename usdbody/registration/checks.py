@@ -7,7 +7,7 @@ import numpy as np
 from ..errors import InputError
 
 STATURE_RANGE = (1.0, 2.3)  # metres, the standing adults the prior can represent
-_UNITS = ((0.01, "centimetres"), (0.001, "millimetres"), (0.0254, "inches"), (0.1, "decimetres"))
+_UNITS = ((1.0, "metres"), (0.01, "centimetres"), (0.001, "millimetres"), (0.0254, "inches"), (0.1, "decimetres"))
 
 
 class ScanError(InputError):
@@ -48,7 +48,7 @@ def check_units(points: np.ndarray, where: str, scale: float) -> None:
         return
     raw = height / scale
     for factor, unit in _UNITS:
-        if lo <= raw * factor <= hi:
+        if lo <= raw * factor <= hi and factor != scale:
             raise ScanError(f"{where}: is {height:.4g} m tall with --mesh-scale {scale:g}, expected a standing "
                             f"adult {lo:g}-{hi:g} m; if the file is in {unit}, pass --mesh-scale {factor:g}")
     raise ScanError(f"{where}: is {height:.4g} m tall with --mesh-scale {scale:g}; expected a standing adult "
