@@ -27,10 +27,10 @@ def check_mesh(points: np.ndarray, triangles: np.ndarray, where: str) -> None:
 
 
 def check_upright(points: np.ndarray, where: str, up: str = "y") -> None:
-    """A standing body is much taller along the up axis than it is wide (up to its arm span)."""
+    """A standing body near the dress pose is taller along the up axis than it is wide."""
     ext = np.ptp(points, axis=0)
     height, horiz = ext[1], max(ext[0], ext[2])
-    if height < 0.6 * horiz:
+    if height < 0.9 * horiz:  # standing near the dress pose: taller than wide; lying: at most ~0.7
         longest = "XYZ"[int(np.argmax(ext))] if up.lower() == "y" else "XZY"[int(np.argmax(ext))]
         other = "z" if up.lower() == "y" else "y"
         hint = (f"pass --mesh-up {other.upper()} if the file's up axis is {other.upper()}"

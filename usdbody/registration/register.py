@@ -168,6 +168,12 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     # Back to the model frame, then unposed through each vertex's blend.
     posed_model = (refined - best.translation) @ best.rotation
     rest = skin.unpose(posed_model, ev["a"], ev["b"])
+    # Shape and translation trade during the fit (the examples' own origins vary with their shape), so
+    # place the body where the prior puts a body of its shape: remove the translation that the prior's
+    # components do not explain.
+    shift = prior_offset(prior, rest)
+    rest = rest - shift
+    best.translation = best.translation + best.rotation @ shift
     quality = measure_quality(refined, scan, rows)
     if check:
         checks.check_fit(where, quality.scan_share, quality.coverage, quality.scan_mean)
@@ -180,6 +186,18 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
                         heading_deg=heading, candidates=tuple(float(s) for s in scores),
                         history=tuple(best.history),
                         posed_joints=tuple((int(j), template.rig.joint_names[j]) for j in skin.posed))
+
+
+def prior_offset(prior: ShapePrior, points: np.ndarray) -> np.ndarray:
+    """(3,) the translation in ``points - prior.mean`` that the prior's components leave unexplained.
+
+    Least squares of the offset on [components, translation]; the translation part is returned.
+    """
+    k = prior.n_components
+    n = points.shape[0]
+    design = np.concatenate([prior.basis.reshape(k, -1).T, np.tile(np.eye(3), (n, 1))], axis=1)  # (3n, K + 3)
+    coef, *_ = np.linalg.lstsq(design, (points - prior.mean).ravel(), rcond=None)
+    return coef[k:]
 
 
 def measure_quality(body: np.ndarray, scan: Surface, scan_rows: np.ndarray) -> Quality:
