@@ -79,6 +79,13 @@ def registered(tmp_path_factory, template):
     return paths, truth, maps, out
 
 
+@pytest.fixture(scope="module")
+def female_model(tmp_path_factory):
+    model = tmp_path_factory.mktemp("model") / "model.usdc"
+    assert run_cli("fit", "--template", TEMPLATE, "--examples", SAMPLE / "examples_female.usdc", "--out", model) == 0
+    return model
+
+
 def check_accuracy(template, bodies, truth, sexes):
     m_reg = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices, sexes)
     m_true = measure(truth, template.face_vertex_counts, template.face_vertex_indices, sexes)
@@ -122,7 +129,8 @@ def test_provenance_records_source_settings_placement_and_quality(registered, te
         assert angle < 3.0
 
 
-def test_one_scan_alone_gives_the_same_body_and_a_set_that_needs_no_body_option(registered, template, tmp_path):
+def test_one_scan_alone_gives_the_same_body_and_a_set_that_needs_no_body_option(registered, template, tmp_path,
+                                                                                female_model):
     paths, _, _, out = registered
     one = tmp_path / "one.usdc"
     assert run_cli("register", "--template", TEMPLATE, paths[0], "--out", one) == 0
@@ -132,9 +140,7 @@ def test_one_scan_alone_gives_the_same_body_and_a_set_that_needs_no_body_option(
     assert np.array_equal(single.points[0], many.points[0])
     assert run_cli("measure", one) == 0
     assert run_cli("rig", one, "--template", TEMPLATE, "--out", tmp_path / "rig.usda") == 0
-    model = tmp_path / "model.usdc"
-    assert run_cli("fit", "--template", TEMPLATE, "--examples", SAMPLE / "examples_female.usdc", "--out", model) == 0
-    assert run_cli("modify", model, one, "--variant", "heavier:fat_percent=33", "--out", tmp_path / "v.usda") == 0
+    assert run_cli("modify", female_model, one, "--variant", "heavier:fat_percent=33", "--out", tmp_path / "v.usda") == 0
 
 
 def test_registered_set_fits_a_model(registered, tmp_path):
@@ -143,7 +149,8 @@ def test_registered_set_fits_a_model(registered, tmp_path):
                    "--max-components", "2", "--out", tmp_path / "m.usdc") == 0
 
 
-def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(registered, tmp_path, capsys):
+def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(registered, template, tmp_path, capsys,
+                                                                              female_model):
     paths, *_ = registered
     bad = tmp_path / "flat.obj"
     trimesh.creation.box(extents=(0.6, 0.3, 1.8)).subdivide().subdivide().subdivide().export(str(bad))
@@ -154,8 +161,14 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     assert "flat.obj" in captured.err and "--mesh-up" in captured.err
     report = json.loads(captured.out)
     assert [s["ok"] for s in report["scans"]] == [True, False] and report["written"] is None
-    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--skip-bad", "--out", out) == 0
-    assert examples_io.read_examples(out).names == (paths[1].stem,)
+    # --skip-bad writes the good one; here with the prior taken from a fitted model's bodies.
+    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--skip-bad", "--model", female_model,
+                   "--out", out) == 0
+    bodies = examples_io.read_examples(out, template)
+    assert bodies.names == (paths[1].stem,)
+    assert "model" in bodies.provenance[0]["prior"]["source"]
+    _, truth, *_ = registered
+    assert kabsch_error(bodies.points[0], truth[1]).mean() <= 0.010
 
 
 @slow
