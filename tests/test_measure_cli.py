@@ -55,10 +55,10 @@ def test_variants(capsys, tmp_path, female_model_path):
                  "--variant", "heavy:fat_percent=33", "--out", str(out)]) == 0
     capsys.readouterr()
     rows = _json(capsys, [str(out), "--all-variants"])
-    assert [r["variant"] for r in rows] == ["heavy", "original"]
-    assert rows[0]["fat_percent"] > rows[1]["fat_percent"]
+    assert [r["variant"] for r in rows] == ["original", "heavy"]  # the order they were made
+    assert rows[1]["fat_percent"] > rows[0]["fat_percent"]
     only = _json(capsys, [str(out), "--variant", "heavy"])
-    assert only == [rows[0]]
+    assert only == [rows[1]]
 
 
 def _fails(capsys, argv, needle):
@@ -105,5 +105,9 @@ def test_mesh_file_units_and_axis(capsys, tmp_path, sample_template):
     b = _json(capsys, [str(SAMPLE / "template.usda"), "--sex", "female"])[0]
     for f in MEASUREMENT_FIELDS:
         assert a[f] == pytest.approx(b[f], abs=1e-4), f
-    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female"]) == 0
-    assert "is the file in metres, Y up?" in capsys.readouterr().err
+    # Read as metres Y-up it lies along Z: refused, naming the option that fixes it (then the units).
+    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female"]) == 2
+    assert "the body lies along Z: pass --mesh-up z" in capsys.readouterr().err
+    assert main(["measure", str(obj), "--template", str(SAMPLE / "template.usda"), "--sex", "female",
+                 "--mesh-up", "z"]) == 2
+    assert "looks like centimetres: pass --mesh-scale 0.01" in capsys.readouterr().err

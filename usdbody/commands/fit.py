@@ -18,14 +18,17 @@ whose slopes would otherwise absorb the sample's correlations; with several para
 regression separates them anyway, and strongly unequal weights add variance (see the README).
 
 example:
-  usdbody fit --template sample_assets/template.usda --examples sample_assets/examples_female.usdc \\
-      --out female_model.usdc
+  usdbody fit --template template --examples examples_female --out female_model.usdc
   usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc"""
 
 
 def add_arguments(p):
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
-    p.add_argument("--examples", required=True, metavar="E", help="correspondence set")
+    from ..samples import input_path
+
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
+    p.add_argument("--examples", required=True, metavar="E", type=input_path,
+                   help="correspondence set (or a sample name: examples_female, examples_male)")
     p.add_argument("--params", nargs="+", metavar="NAME", default=None,
                    help="regression parameters (default: fat_percent hip_waist_ratio stature_cm)")
     p.add_argument("--calibrate", action="append", nargs="?", const="stature_cm~fat_percent=0", metavar="SPEC",
@@ -37,10 +40,12 @@ def add_arguments(p):
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def run(args) -> int:
-    import sys
     import time
 
     from ..errors import ParameterError
@@ -56,36 +61,86 @@ def run(args) -> int:
     refuse_overwriting_inputs(out, args.template, args.examples)
     t0 = time.perf_counter()
 
-    show = args.progress or sys.stderr.isatty()
+    from ..progress import Steps
 
-    def progress(step):
-        if show:
-            print(f"  [{time.perf_counter() - t0:5.1f} s] {step}", file=sys.stderr, flush=True)
-
-    progress("reading")
-    template = skel_io.read_template(args.template)
-    bodies = examples_io.read_examples(args.examples, template)
     cal = tuple(args.calibrate) if args.calibrate and [c.lower() for c in args.calibrate] != ["none"] else None
     if args.bounds and cal is None:
         raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
-    model.fit(template, bodies, progress=progress)
-    progress("writing")
-    write_model(model, template, args.template, out)
-    print(summary(model, len(bodies), out, time.perf_counter() - t0))
+    with Steps(8, "fit", enabled=True if args.progress else None) as steps:
+        steps.say("reading")
+        template = skel_io.read_template(args.template)
+        bodies = examples_io.read_examples(args.examples, template)
+        # The plausibility guard, before anything is fitted: each body's shape in space, then its
+        # measurements (measured once here and handed to the fit).
+        from ..anthropometry import measure
+        from ..plausibility import check_body, check_measurements
+
+        steps.say("checking the bodies")
+        for name, pts in zip(bodies.names, bodies.points):
+            check_body(pts, f"{args.examples}:{name}", reference=template.points)
+        measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                               bodies.sexes, names=bodies.names)
+        check_measurements(measurements, [f"{args.examples}:{n}" for n in bodies.names])
+        model.fit(template, bodies, measurements=measurements, progress=steps.say)
+        steps.say("writing")
+        write_model(model, template, args.template, out)
+    seconds = time.perf_counter() - t0
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("fit", **summary_record(model, len(bodies), out, seconds))
+        return 0
+    print(summary(model, len(bodies), out, seconds))
     if out.suffix.lower() == ".usda":
         print(f"  note: {out.name} is {out.stat().st_size / 2**20:.0f} MB of text; a .usdc model loads several "
               f"times faster in `modify`")
     return 0
 
 
+def summary_record(model, n, out, seconds) -> dict:
+    """The --json document's fields (schema usdbody.fit/1, see the README)."""
+    import numpy as np
+
+    from ..guards import MIN_RESIDUAL_DOF, residual_dof
+
+    pca, c, r = model.pca_, model.calibration_, model.regression_
+    return {
+        "out": str(out), "bodies": n, "sexes": sorted(set(model.sexes_)), "seconds": round(seconds, 2),
+        "components": [{"group": g.name, "components": int(pca.n_components_[g.name]),
+                        "explained_variance": float(np.sum(pca.explained_variance_ratio_[g.name]))}
+                       for g in pca.groups_],
+        "calibration": None if c is None else {
+            "bounds": list(c.bounds) if c.bounds else None, "weights_min": float(c.weights.min()),
+            "weights_max": float(c.weights.max()), "negative_weights": int(c.n_negative),
+            "constraints": [{"constraint": str(con), "response": con.response, "regressor": con.regressors[0],
+                             "slope_before": float(b[1]), "slope_after": float(a[1]),
+                             "unit": _slope_unit(con.response, con.regressors[0])}
+                            for con, b, a in zip(c.constraints, c.coefficients_before, c.coefficients_after)]},
+        "parameters": [{"name": p.name, "unit": p.unit, "minimum": p.minimum, "maximum": p.maximum,
+                        "mean": p.mean, "std": p.std} for p in model.parameters_],
+        "regression": {"responses": int(r.n_responses), "residual_dof": residual_dof(n, len(model.parameters_)),
+                       "min_residual_dof": MIN_RESIDUAL_DOF, "r2_median": float(np.median(r.r2)),
+                       "significant_f": int(np.sum(r.f_p_value < 0.05))},
+        "warnings": list(getattr(model, "fit_notes_", [])),
+    }
+
+
+def _slope_unit(response, regressor):
+    from ..report import slope_unit
+
+    return slope_unit(response, regressor)
+
+
 def summary(model, n, out, seconds) -> str:
     import numpy as np
 
+    from ..report import format_slope, plural
+
     pca = model.pca_
-    lines = [f"{out}: model of {n} bodies ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",
+    lines = [f"{out}: model of {plural(n, 'body')} ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",
              "  components per group (explained variance):"]
     for g in pca.groups_:
         lines.append(f"    {g.name:<15} {pca.n_components_[g.name]:3d}  "
@@ -93,7 +148,8 @@ def summary(model, n, out, seconds) -> str:
     c = model.calibration_
     if c is not None:
         for con, b, a in zip(c.constraints, c.coefficients_before, c.coefficients_after):
-            lines.append(f"  calibration {con}: slope {b[1]:+.4g} -> {a[1]:+.3g} "
+            r, x = con.response, con.regressors[0]
+            lines.append(f"  calibration {con}: slope {format_slope(b[1], r, x)} -> {format_slope(a[1], r, x, 3)} "
                          f"(weights {c.weights.min():.3f}..{c.weights.max():.3f}, {c.n_negative} negative)")
     else:
         lines.append("  no calibration (uniform weights)")
@@ -101,6 +157,7 @@ def summary(model, n, out, seconds) -> str:
     for p in model.parameters_:
         lines.append(f"    {p.name:<16} {p.minimum:8.3f} .. {p.maximum:8.3f}  mean {p.mean:8.3f} +- {p.std:.3f} {p.unit}")
     r2 = model.regression_.r2
-    lines.append(f"  regression: {len(r2)} coefficients, R^2 median {np.median(r2):.3f}, "
-                 f"{int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
+    dof = n - len(model.parameters_) - 1
+    lines.append(f"  regression: {plural(len(r2), 'coefficient')}, {plural(dof, 'residual degree')} of freedom, "
+                 f"R^2 median {np.median(r2):.3f}, {int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
     return "\n".join(lines)

@@ -12,21 +12,24 @@ modified body vector puts them, no scale), new rest shape, skin weights carried 
 
 The output's defaultPrim is a SkelRoot with the variant set bodyShape: `original` (the input, the
 default selection) plus every named variant, each self-contained. BlendShapes on the mesh hold the
-rest-shape change per unit of each parameter (weight 0) for dialling in a DCC; the skeleton does
-not follow those sliders.
+rest-shape change of one weighted sample SD of each parameter, up (<param>_plus_1sd) and down
+(<param>_minus_1sd), at weight 0, so a DCC's 0..1 shape-key sliders (Blender's) dial 0..1 SD
+either way; the skeleton does not follow those sliders.
 
 BODY is a rigged asset (from `usdbody rig`), a correspondence set entry (--body NAME), or an
 OBJ/PLY in template order; a body that is not rigged is rigged first.
 
 example:
-  usdbody modify female_model.usdc sample_assets/examples_female.usdc --body female_007 \\
+  usdbody modify female_model.usdc examples_female --body female_007 \\
       --variant heavy:fat_percent=38 --variant slim:fat_percent=22 \\
       --variant tall:stature_cm=175 --exact --out female_007_shapes.usda"""
 
 
 def add_arguments(p):
-    p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
-    p.add_argument("body", metavar="BODY", help="rigged asset, correspondence set, OBJ or PLY")
+    from ..samples import input_path
+
+    p.add_argument("model", metavar="MODEL", type=input_path, help="model asset from `usdbody fit`")
+    p.add_argument("body", metavar="BODY", type=input_path, help="rigged asset, correspondence set, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
@@ -44,8 +47,11 @@ def add_arguments(p):
                    help="iterate until the measured result meets the targets (fat 0.2, hip/waist 0.002, 0.2 cm)")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
     p.add_argument("--allow-extrapolation", action="store_true", help="accept targets beyond 3 sample SDs")
-    p.add_argument("--template", metavar="T", help="template asset (default: the one the model references)")
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def load_model_and_template(model_path, template_path=None):
@@ -79,11 +85,12 @@ def run(args) -> int:
     import time
 
     from ..errors import InputError, ParameterError
+    from ..guards import target_sds, warn_missed
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
     from ..atomic import refuse_overwriting_inputs
     from ..usdio.stage import check_output_path, valid_identifier
-    from ..usdio.variants import ShapeVariant, write_variant_asset
+    from ..usdio.variants import ShapeVariant, sd_sliders, write_variant_asset
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
@@ -110,22 +117,54 @@ def run(args) -> int:
     params = model.parameter_names
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]
-    results = []
+    results, missed = [], {}
     for (n, _), x in zip(specs, targets):
         r = modifier.variant(n, x, exact=args.exact)
+        missed[n] = warn_missed(f"variant {n}", params, r.target, r.measured, model.parameters_)
         results.append(r)
         variants.append(ShapeVariant(n, r.shape, params, tuple(r.target), tuple(modifier.source), tuple(r.measured),
                                      extra={"requested": [float(v) for v in r.requested], "iterations": r.iterations}))
-    blend = {f"per_unit_{p}": d for p, d in model.shape_per_unit(template).items()}
+    blend, blend_info = sd_sliders(model.parameters_, model.shape_per_unit(template))
     model_rel = os.path.relpath(os.path.abspath(args.model), os.path.dirname(os.path.abspath(out)))
     info = {**dict(rigged.info), "model": model_rel, "source_body": loaded.name}
     write_variant_asset(out, rigged, variants, default="original", variant_set=args.variant_set,
-                        blend_shapes=blend, model_asset=model_rel, info=info)
+                        blend_shapes=blend, blend_info=blend_info, model_asset=model_rel, info=info)
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("modify", out=str(out), name=rigged.name, sex=loaded.sex, source_body=loaded.name,
+                   variant_set=args.variant_set, default_variant="original", exact=bool(args.exact),
+                   parameters=[{"name": p.name, "unit": p.unit, "mean": p.mean, "std": p.std,
+                                "minimum": p.minimum, "maximum": p.maximum} for p in model.parameters_],
+                   source=dict(zip(params, modifier.source)),
+                   variants=[{"name": r.name, "target": dict(zip(params, r.target)),
+                              "measured": dict(zip(params, r.measured)),
+                              "requested": dict(zip(params, r.requested)),
+                              "target_sd": dict(zip(params, target_sds(r.target, model.parameters_))),
+                              "iterations": r.iterations, "warnings": missed[r.name]} for r in results],
+                   blend_shapes=sorted(blend), seconds=round(time.perf_counter() - t0, 2))
+        return 0
     print(f"{out}: {rigged.name}, {len(variants)} variants in {args.variant_set!r} ({time.perf_counter() - t0:.2f} s)")
-    print("  " + "  ".join(f"{p:>16}" for p in params) + "   variant")
-    print("  " + "  ".join(f"{v:16.3f}" for v in modifier.source) + "   original (source)")
-    for r in results:
-        cells = "  ".join(f"{m:8.3f} ({t:6.2f})" for m, t in zip(r.measured, r.target))
-        print(f"  {cells}   {r.name}" + (f"  [{r.iterations} iteration{'' if r.iterations == 1 else 's'}]" if args.exact else ""))
-    print("  measured (target); blend shapes per_unit_<param> hold the rest-shape change per unit")
+    print(variant_table(model.parameters_, modifier.source, results, args.exact))
+    print("  measured (target); blend shapes <param>_plus_1sd / _minus_1sd: weight 1 = one sample SD ("
+          + ", ".join(f"{p.name} {p.std:.{DIGITS.get(p.unit, 3)}f}" for p in model.parameters_) + ")")
     return 0
+
+
+DIGITS = {"percent": 2, "ratio": 3, "cm": 1}
+
+
+def variant_table(parameters, source, results, exact) -> str:
+    """The measured (target) table of a modify run: one precision per unit, units in the header."""
+    digits = [DIGITS.get(p.unit, 3) for p in parameters]
+    cells = [[f"{v:.{d}f}" for v, d in zip(source, digits)]]
+    for r in results:
+        cells.append([f"{m:.{d}f} ({t:.{d}f})" for m, t, d in zip(r.measured, r.target, digits)])
+    heads = [p.name + (" (%)" if p.unit == "percent" else "") for p in parameters]
+    widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
+    lines = ["  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)) + "   variant"]
+    labels = ["original (source)"] + [r.name + (f"  [{r.iterations} iteration{'' if r.iterations == 1 else 's'}]"
+                                               if exact else "") for r in results]
+    for row, label in zip(cells, labels):
+        lines.append("  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)) + "   " + label)
+    return "\n".join(lines)
