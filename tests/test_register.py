@@ -6,15 +6,14 @@ heading and place on the floor; one scan has both arms raised by 8 degrees (pose
 own rig and UsdSkel-convention skinning). Truth is compared after a rigid alignment (Kabsch) only;
 measurements come from usdbody.anthropometry on both bodies.
 
-Budget: about 35 s on an idle 2-core machine. USDBODY_SLOW_TESTS=1 adds 6 more bodies (women
-and men) at 4 mm.
+Budget: about 35 s on an idle 2-core machine. `pytest -m slow tests/test_register.py` runs 6 more
+bodies (women and men) at 4 mm instead.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 
 import numpy as np
 import pytest
@@ -32,7 +31,6 @@ from usdbody.usdio import skel as skel_io
 
 TEMPLATE = SAMPLE / "template.usda"
 HELD_BACK_SEED = 777  # the sample sets use seeds 1 and 2, the held-back modifier check 4242
-slow = pytest.mark.skipif(not os.environ.get("USDBODY_SLOW_TESTS"), reason="opt-in: USDBODY_SLOW_TESTS=1")
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +169,7 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     assert kabsch_error(bodies.points[0], truth[1]).mean() <= 0.010
 
 
-@slow
+@pytest.mark.slow
 @pytest.mark.parametrize("sex,seed", [("female", 778), ("male", 779)])
 def test_registration_at_4_mm(tmp_path, template, sex, seed):
     paths, truth, _ = write_scans(tmp_path, template, sex, 3, seed, 0.004, raised=(0,))

@@ -157,3 +157,14 @@ def test_register_surface_with_landmarks_on_a_clean_remesh(template, women):
     err = np.linalg.norm(res.points - offset - truth, axis=1)
     assert err.mean() < 0.008 and res.quality.scan_share > 0.95
     assert np.allclose(res.placement[:3, :3], rot, atol=0.02)
+
+
+def test_the_sample_scan_rebuilds_byte_for_byte(tmp_path):
+    import importlib.util
+
+    from conftest import REPO
+
+    spec = importlib.util.spec_from_file_location("build_sample_scan", REPO / "tools" / "build_sample_scan.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.build(tmp_path / "anna.ply").read_bytes() == (SAMPLE / "scans" / "anna.ply").read_bytes()

@@ -24,9 +24,9 @@ A scan that cannot be registered (not a body, a partial body, lying down, wrong 
 is reported by name while the others still complete. Then nothing is written and the exit code is
 2, unless --skip-bad writes the set without those scans.
 
-example:
-  usdbody register --template sample_assets/template.usda scans/*.ply --sex female --jobs 2 \\
-      --out registered.usdc
+examples:
+  usdbody register --template template scan_anna --out anna.usdc
+  usdbody register --template template.usda scans/*.ply --sex female --jobs 2 --out registered.usdc
   usdbody register --template T scan_cm.obj --mesh-scale 0.01 --mesh-up Z --json --out one.usdc"""
 
 

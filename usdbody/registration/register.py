@@ -126,7 +126,6 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     n = template.n_vertices
     coarse_vertices = np.sort(rng.choice(n, size=min(settings.coarse_vertices, n), replace=False))
     m = skin.n_joints
-    k = prior.n_components
     area_w = np.zeros(len(scan.points))
     np.add.at(area_w, scan.triangles.ravel(), np.repeat(scan.face_areas / 3, 3))
 
