@@ -137,21 +137,23 @@ class Skinning:
         """Rest points (n, 3) whose blend (A, b) gives ``posed`` (n, 3)."""
         return np.linalg.solve(a, (posed - b)[..., None])[..., 0]
 
-    def rotation_jacobian(self, rest: np.ndarray, g: np.ndarray, t: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    def rotation_jacobian(self, rest: np.ndarray, g: np.ndarray, t: np.ndarray, centres: np.ndarray,
+                          rows: np.ndarray | None = None) -> np.ndarray:
         """d posed_v / d delta_i, for a world-frame rotation increment delta_i of each posed joint.
 
         Turning posed joint i by exp([delta]x) about its current position t_i moves every joint of
         its subtree's map the same way, so d y_v = delta x (sum_{k in sub(i)} w_vk (T_k(x_v) - t_i)).
-        Returns (n, 3, p, 3): J[v, :, i, :] = -[u_vi]x with u_vi that sum.
+        rest : (n, 3) ; rows : optional vertex subset (r,).
+        Returns (r, 3, p, 3): J[v, :, i, :] = -[u_vi]x with u_vi that sum.
         """
-        idx = self.joint_indices
-        w = self.joint_weights
-        # T_k(x_v) for every influence k of vertex v: (n, k, 3)
-        mapped = np.einsum("vkab,vkb->vka", g[idx], rest[:, None, :] - centres[idx]) + t[idx]
-        inside = self.subtree[:, idx]  # (p, n, k)
-        wk = w[None] * inside  # (p, n, k)
+        rows = np.arange(len(rest)) if rows is None else np.asarray(rows)
+        idx = self.joint_indices[rows]
+        w = self.joint_weights[rows]
+        # T_k(x_v) for every influence k of vertex v: (r, k, 3)
+        mapped = np.einsum("vkab,vkb->vka", g[idx], rest[rows][:, None, :] - centres[idx]) + t[idx]
+        wk = w[None] * self.subtree[:, idx]  # (p, r, k)
         u = np.einsum("pvk,vka->vpa", wk, mapped) - wk.sum(axis=2).T[:, :, None] * t[self.posed][None]
-        jac = np.zeros((len(rest), 3, len(self.posed), 3))
+        jac = np.zeros((len(rows), 3, len(self.posed), 3))
         # delta x u = -u x delta = -[u]x delta
         jac[:, 0, :, 1], jac[:, 0, :, 2] = u[:, :, 2], -u[:, :, 1]
         jac[:, 1, :, 0], jac[:, 1, :, 2] = -u[:, :, 2], u[:, :, 0]

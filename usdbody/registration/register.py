@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..meshfiles import fan_triangles
 from . import checks
-from .alignment import candidate_placements
-from .posing import Skinning
-from .prior import ShapePrior
+from .alignment import candidate_placements, heading_rotation
+from .posing import Skinning, rotation_vector
+from .prior import ShapePrior, features
 from .refine import graph_laplacian, refine
 from .statfit import FitSettings, FitState, StatisticalFit, symmetric_distance
 from .surface import Surface
@@ -115,8 +116,6 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
         checks.check_upright(scan_points, where, mesh_up)
         checks.check_units(scan_points, where, mesh_scale)
         checks.check_footprint(scan_points, where)
-    from ..meshfiles import fan_triangles
-
     tris = fan_triangles(template.face_vertex_counts, template.face_vertex_indices)
     skin = Skinning.from_template(template)
     scan = Surface(scan_points, scan_triangles)
@@ -128,8 +127,6 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     m = skin.n_joints
     area_w = np.zeros(len(scan.points))
     np.add.at(area_w, scan.triangles.ravel(), np.repeat(scan.face_areas / 3, 3))
-
-    from .prior import features
 
     # A starting shape of the scan's stature and depth (prior.init), placed by floor and footprint.
     c0 = np.clip(prior.initial_coefficients(features(scan.points[rows])), -3 * prior.sd, 3 * prior.sd)
@@ -176,8 +173,6 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     quality = measure_quality(refined, scan, rows)
     if check:
         checks.check_fit(where, quality.scan_share, quality.coverage, quality.scan_mean)
-    from .posing import rotation_vector
-
     fwd = best.rotation @ np.array([0.0, 0.0, 1.0])
     heading = float(np.degrees(np.arctan2(fwd[0], fwd[2])))
     return Registration(points=rest, posed=refined, placement=_placement_matrix(best.rotation, best.translation),
@@ -220,7 +215,5 @@ def _kabsch(model: np.ndarray, target: np.ndarray) -> tuple:
     num = np.sum(a[:, 0] * b[:, 2] - a[:, 2] * b[:, 0])
     den = np.sum(a[:, 0] * b[:, 0] + a[:, 2] * b[:, 2])
     phi = np.arctan2(num, den)  # rotation angle taking a's angles to b's
-    from .alignment import heading_rotation
-
     r = heading_rotation(-phi)
     return r, tc - r @ mc

@@ -83,25 +83,13 @@ class StatisticalFit:
         a = ev["a"][rows]
         basis = self.prior.basis[:, rows, :]  # (K, r, 3)
         j_shape = np.einsum("ab,rbc,krc->rak", r0, a, basis)
-        j_pose = self._pose_jac(ev, rows)
+        j_pose = self.skin.rotation_jacobian(ev["rest"], ev["g"], ev["t"], ev["c"], rows)
         p = j_pose.shape[2]
         j_pose = np.einsum("ab,rbpc->rapc", r0, j_pose).reshape(len(rows), 3, 3 * p)
         centre = self._centre
         j_rot = _skew_jac(ev["y"][rows] - centre)
         j_t = np.broadcast_to(np.eye(3), (len(rows), 3, 3))
         return np.concatenate([j_shape, j_pose, j_rot, j_t], axis=2)
-
-    def _pose_jac(self, ev, rows):
-        skin = self.skin
-        idx = skin.joint_indices[rows]
-        w = skin.joint_weights[rows]
-        g, t, c = ev["g"], ev["t"], ev["c"]
-        rest = ev["rest"][rows]
-        mapped = np.einsum("vkab,vkb->vka", g[idx], rest[:, None, :] - c[idx]) + t[idx]
-        inside = skin.subtree[:, idx]
-        wk = w[None] * inside
-        u = np.einsum("pvk,vka->vpa", wk, mapped) - wk.sum(axis=2).T[:, :, None] * t[skin.posed][None]
-        return _skew_jac(u).reshape(len(rows), len(skin.posed), 3, 3).transpose(0, 2, 1, 3)
 
     # ---------------------------------------------------------------- correspondences
     def correspondences(self, ev: dict, scan: Surface, scan_rows: np.ndarray, cutoff: float) -> tuple:
