@@ -169,6 +169,23 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     assert kabsch_error(bodies.points[0], truth[1]).mean() <= 0.010
 
 
+def test_landmarks_given_in_the_scan_files_coordinates(registered, template, tmp_path):
+    from usdbody.registration.landmarks import template_landmarks
+
+    paths, truth, maps, _ = registered  # scan 0 is in the dress pose, so its true landmarks are known
+    rot, trans = maps[0]
+    points = {name: (truth[0][v] @ rot.T + trans).tolist() for name, v in template_landmarks(template).items()}
+    lm = tmp_path / "landmarks.json"
+    lm.write_text(json.dumps({paths[0].stem: points}))
+    out = tmp_path / "lm.usdc"
+    assert run_cli("register", "--template", TEMPLATE, paths[0], "--landmarks", lm, "--out", out) == 0
+    bodies = examples_io.read_examples(out, template)
+    assert bodies.provenance[0]["landmarks"] is True
+    assert kabsch_error(bodies.points[0], truth[0]).mean() <= 0.010
+    lm.write_text(json.dumps({"someone_else": points}))
+    assert run_cli("register", "--template", TEMPLATE, paths[0], "--landmarks", lm, "--out", out) == 2
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sex,seed", [("female", 778), ("male", 779)])
 def test_registration_at_4_mm(tmp_path, template, sex, seed):
