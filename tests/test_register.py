@@ -2,9 +2,9 @@
 
 Scans: voxel remesh (8 mm here for speed; 4 mm in the opt-in run and the benchmark), Taubin
 smoothing, 0.7 mm noise along the normals, no soles, a 3.5 cm hole, shuffled vertices, random
-heading and place on the floor; one scan has both arms raised by 8 degrees (posed with usdbody's
-own rig and UsdSkel-convention skinning). Truth is compared after a rigid alignment (Kabsch) only;
-measurements come from usdbody.anthropometry on both bodies.
+heading and place on the floor. One scan also lacks the top of its head; one has both arms raised
+by 8 degrees (posed with usdbody's own rig and UsdSkel-convention skinning). Truth is compared
+after a rigid alignment (Kabsch) only; measurements come from usdbody.anthropometry on both bodies.
 
 Budget: about 35 s on an idle 2-core machine. `pytest -m slow tests/test_register.py` runs 6 more
 bodies (women and men) at 4 mm instead.
@@ -55,8 +55,9 @@ def write_scans(folder, template, sex, count, seed, pitch, raised=(-1,)):
     for i, body in enumerate(truth):
         rng = np.random.default_rng(seed * 100 + i)
         shaped = raise_arms(template, body, 8.0) if i in [r % count for r in raised] else body
+        # Scan 1 also lacks the top of its head (5 cm), as scans often do.
         v, f, rot, trans = make_scan(shaped, template.face_vertex_counts, template.face_vertex_indices, rng,
-                                     pitch=pitch)
+                                     pitch=pitch, head_hole=0.05 if i == 1 else 0.0)
         path = folder / f"{sex}_scan_{i}.ply"
         trimesh.Trimesh(v, f, process=False).export(str(path))
         paths.append(path)

@@ -46,14 +46,15 @@ def drop_region(vertices, faces, keep_vertex):
 
 def make_scan(points, counts, indices, rng: np.random.Generator, *, pitch: float = 0.004, noise: float = 0.0007,
               hole_radius: float = 0.0175, sole_height: float = 0.012, heading: float | None = None,
-              place: float = 1.0):
+              place: float = 1.0, head_hole: float = 0.0):
     """A scan-like mesh of a body given in template order (metres, Y up, dress pose).
 
     The body is remeshed at ``pitch``, gets Gaussian noise of ``noise`` m per coordinate along
     the normals, loses the soles (everything below ``sole_height`` above its lowest point whose
     normal points down) and a round patch of ``hole_radius`` on the torso, has its vertex
     order shuffled, is turned to ``heading`` radians about Y (random when None) and placed at a
-    random spot within ``place`` m of the origin, standing on y = 0.
+    random spot within ``place`` m of the origin, standing on y = 0. ``head_hole`` > 0 also removes
+    the top of the head within that radius (m) of its highest point.
     Returns (vertices (k, 3), faces (f, 3), rotation (3, 3), translation (3,)) with
     ``scan = body @ rotation.T + translation`` for points of the body's surface.
     """
@@ -70,7 +71,10 @@ def make_scan(points, counts, indices, rng: np.random.Generator, *, pitch: float
     torso = np.flatnonzero((np.abs(v[:, 1] - np.median(v[:, 1])) < 0.05) & (np.abs(v[:, 0]) < 0.08))
     centre = v[rng.choice(torso)]
     patch = np.linalg.norm(v - centre, axis=1) < hole_radius
-    v, f = drop_region(v, f, ~(soles | patch))
+    drop = soles | patch
+    if head_hole > 0:
+        drop |= np.linalg.norm(v - v[np.argmax(v[:, 1])], axis=1) < head_hole
+    v, f = drop_region(v, f, ~drop)
     order = rng.permutation(len(v))
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
