@@ -115,6 +115,11 @@ def read_scan(path, mesh_scale: float = 1.0, mesh_up: str = "y") -> Scan:
     if not (np.isfinite(mesh_scale) and mesh_scale > 0):
         raise InputError(f"--mesh-scale {mesh_scale}: expected a positive number of metres per file unit")
     if suffix in USD_SUFFIXES:
+        if mesh_scale != 1.0 or mesh_up.lower() != "y":
+            import warnings
+
+            warnings.warn(f"{path}: --mesh-scale and --mesh-up apply to OBJ/PLY scans; a USD scan's own "
+                          f"metersPerUnit and upAxis are used")
         pts, tris, k = _read_usd_mesh(path)
         units = "USD stage metersPerUnit and upAxis"
     else:
