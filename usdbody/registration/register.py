@@ -8,7 +8,7 @@ import numpy as np
 
 from ..meshfiles import fan_triangles
 from . import checks
-from .alignment import candidate_placements, heading_rotation
+from .alignment import candidate_placements, footprint_axis, heading_rotation
 from .posing import Skinning, rotation_vector
 from .prior import ShapePrior, features
 from .refine import graph_laplacian, refine
@@ -22,6 +22,7 @@ class RegistrationSettings:
 
     fit: FitSettings = field(default_factory=FitSettings)
     headings: int = 2            # candidate headings tried (4 when the footprint is nearly round)
+    round_footprint: float = 1.5  # major/minor SD ratio of the footprint below which it counts as round
     coarse_vertices: int = 2500  # model vertices used while choosing the heading
     coarse_samples: int = 4000   # scan samples used while choosing the heading
     fit_vertices: int = 5000     # model vertices used in the final statistical fit
@@ -136,7 +137,10 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
         starts = [_kabsch(start_shape[lv], lq)]
     else:
         lv = None
-        starts = candidate_placements(scan.points, area_w, start_shape, settings.headings)
+        # A footprint that is nearly round gives no reliable shoulder line: try right angles too.
+        _, elongation = footprint_axis(scan.points, area_w)
+        headings = max(settings.headings, 4 if elongation < settings.round_footprint else 2)
+        starts = candidate_placements(scan.points, area_w, start_shape, headings)
     coarse = StatisticalFit(prior, skin, tris, settings.fit, vertex_subset=coarse_vertices,
                             landmarks=None if lv is None else (lv, lq))
     tried = []
