@@ -146,10 +146,10 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     tried = []
     for rot, trans in starts:
         st = FitState(c0.copy(), np.broadcast_to(np.eye(3), (m, 3, 3)).copy(), rot, trans)
-        # Placement alone first, then limbs, then shape alone: a free pose and shape together this early
-    # trade against each other.
+        # Placement alone first, then limbs, then shape alone: a free pose and shape together this
+        # early trade against each other.
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.rigid_cutoffs, shape=False, pose=False)
-        # Limbs far from the dress pose are found with the mean shape, before the shape moves.
+        # Limbs far from the dress pose are found with the starting shape, before the shape moves.
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.limb_cutoffs, shape=False, pose=True)
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.shape_cutoffs, shape=True, pose=False)
         y = coarse.evaluate(st)["y"]
