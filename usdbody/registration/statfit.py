@@ -33,7 +33,7 @@ class FitState:
 
 @dataclass(frozen=True)
 class FitSettings:
-    """Weights of the statistical fit (see :func:`fit_statistical`)."""
+    """Weights of the statistical fit (see :class:`StatisticalFit`)."""
 
     shape_weight: float = 0.02      # pull of one component SD, relative to a mean squared residual of noise^2
     pose_sd_deg: float = 10.0       # prior SD of each posed joint's rotation
@@ -41,7 +41,7 @@ class FitSettings:
     noise: float = 0.004            # m, residual scale of the data term
     tangential: float = 0.2         # weight of the point-to-point part next to point-to-plane
     normal_agreement: float = 0.2   # cos of the largest angle between matched normals
-    cutoffs: tuple = (0.15, 0.10, 0.07, 0.05, 0.04, 0.03, 0.03, 0.025, 0.02, 0.02, 0.02, 0.02)
+    cutoffs: tuple = (0.15, 0.10, 0.07, 0.05, 0.04, 0.03, 0.03, 0.025, 0.02, 0.02, 0.02, 0.02)  # run()'s default
     scan_samples: int = 12000
     landmark_weight: float = 20.0   # one landmark counts as this many surface residuals
     damping: float = 1e-3           # Marquardt: diagonal scaled by 1 + damping
@@ -57,7 +57,17 @@ def _skew_jac(u: np.ndarray) -> np.ndarray:
 
 
 class StatisticalFit:
-    """Fits a ShapePrior + Skinning to one scan Surface."""
+    """Fits a ShapePrior + Skinning + rigid map to one scan Surface by Gauss-Newton.
+
+    Each step matches model vertices to scan vertices and scan samples to model vertices within a
+    cut-off (normals agreeing), and minimises, linearised,
+
+        sum_pairs w (n.(y - q))^2 + tangential^2 |y - q|^2) / noise^2      (both directions weigh 1/2)
+        + shape_weight * sum_k (c_k / sd_k)^2 + pose_weight * sum_j |r_j|^2 / pose_sd^2
+        + landmark_weight * mean-residual-normalised |y_l - q_l|^2          (when landmarks are given)
+
+    with Cauchy weights w on the normal residual and Marquardt damping.
+    """
 
     def __init__(self, prior: ShapePrior, skinning: Skinning, triangles: np.ndarray, settings: FitSettings,
                  vertex_subset: np.ndarray | None = None, landmarks: tuple | None = None):
