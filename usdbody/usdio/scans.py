@@ -68,7 +68,7 @@ def _read_mesh_file(path: Path) -> tuple:
 
 def _read_usd_mesh(path: Path) -> tuple:
     """World-space points of the stage's meshes (composed transforms, metersPerUnit, upAxis applied)."""
-    from pxr import Usd, UsdGeom
+    from pxr import UsdGeom
 
     from . import stage as stage_io
 
@@ -78,7 +78,6 @@ def _read_usd_mesh(path: Path) -> tuple:
     if not meshes:
         raise InputError(f"{path}: holds no Mesh prim (expected a scanned body mesh)")
     k = stage_io.stage_to_metres_yup(stage)
-    cache = UsdGeom.XformCache(Usd.TimeCode.Default())
     pts_all, tris_all, base = [], [], 0
     for prim in meshes:
         mesh = UsdGeom.Mesh(prim)
@@ -91,8 +90,10 @@ def _read_usd_mesh(path: Path) -> tuple:
         if counts.min() < 3 or counts.sum() != len(indices):
             raise InputError(f"{path}: {prim.GetPath()} has malformed faces (faceVertexCounts do not match "
                              f"faceVertexIndices)")
-        world = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
-        pts = stage_io.points_to_internal(pts @ world[:3, :3] + world[3, :3], k)
+        # Every transform UsdGeom composes, at rest, then metersPerUnit and upAxis (as bodies are read).
+        what = f"{path}:{prim.GetPath()}"
+        m = stage_io.check_affine(stage_io.local_to_internal(stage, prim, what), what)
+        pts = stage_io.transform_points(pts, m)
         pts_all.append(pts)
         tris_all.append(fan_triangles(counts, indices) + base)
         base += len(pts)
