@@ -154,11 +154,13 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     bad = tmp_path / "flat.obj"
     trimesh.creation.box(extents=(0.6, 0.3, 1.8)).subdivide().subdivide().subdivide().export(str(bad))
     out = tmp_path / "set.usdc"
-    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--json", "--out", out) == 2
+    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--json", "--progress", "--out", out) == 2
     captured = capsys.readouterr()
     assert not out.exists()
     assert "flat.obj" in captured.err and "--mesh-up" in captured.err
-    report = json.loads(captured.out)
+    assert "2/2" in captured.err  # the progress bar, on stderr only
+    report = json.loads(captured.out)  # stdout holds the JSON document and nothing else
+    assert report["schema"] == "usdbody.register/1"
     assert [s["ok"] for s in report["scans"]] == [True, False] and report["written"] is None
     # --skip-bad writes the good one; here with the prior taken from a fitted model's bodies.
     assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--skip-bad", "--model", female_model,
