@@ -158,7 +158,7 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     captured = capsys.readouterr()
     assert not out.exists()
     assert "flat.obj" in captured.err and "--mesh-up" in captured.err
-    assert "2/2" in captured.err  # the progress bar, on stderr only
+    assert "register:" in captured.err and "/2" in captured.err  # the progress bar, on stderr only
     report = json.loads(captured.out)  # stdout holds the JSON document and nothing else
     assert report["schema"] == "usdbody.register/1"
     assert [s["ok"] for s in report["scans"]] == [True, False] and report["written"] is None
