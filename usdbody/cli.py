@@ -26,6 +26,7 @@ COMMANDS = (
     "rig",
     "fit",
     "report",
+    "evaluate",
     "modify",
     "synthesize",
     "animate",
