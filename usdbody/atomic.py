@@ -28,12 +28,27 @@ def check_output_path(path, suffixes) -> Path:
     return path
 
 
+def same_file(a, b) -> bool:
+    """True when paths ``a`` and ``b`` name one file: the same real path after ``..`` and symlinks,
+    or, when both exist, the same inode (a hard link)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def refuse_overwriting_inputs(out, *inputs) -> None:
-    """OutputError when ``out`` is one of the command's input files: a run must never change its inputs."""
-    target = Path(out).resolve()
+    """OutputError when ``out`` is one of the command's input files: a run must never change its inputs.
+
+    ``inputs`` are files (None is skipped); pass every file an input pulls in (for USD, every layer
+    it composes: ``usdbody.usdio.stage.protect_inputs`` expands them).
+    """
     for given in inputs:
-        if given and Path(given).resolve() == target:
-            raise OutputError(f"{out}: is also an input of this command; write the result to another file")
+        if given and same_file(given, out):
+            same = "" if str(given) == str(out) else f" ({os.path.realpath(given)})"
+            raise OutputError(f"{out}: is also an input of this command{same}; write the result to another file")
 
 
 def _file_mode() -> int:

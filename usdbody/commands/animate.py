@@ -23,19 +23,21 @@ examples:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
+
     p.add_argument("asset", metavar="ASSET", help="rigged or variant asset (.usda/.usdc/.usd)")
     p.add_argument("--animation", required=True, metavar="SRC", help="USD file with a SkelAnimation, or a .bvh file")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc (a new file)")
     p.add_argument("--name", metavar="NAME", help="SkelAnimation prim name (default: from SRC's file name)")
     p.add_argument("--prim", metavar="PATH", help="the asset's SkelRoot, when it has several")
     p.add_argument("--anim-prim", metavar="PATH", help="the SkelAnimation in SRC, when it has several")
-    p.add_argument("--bvh-scale", type=float, default=0.01, metavar="M",
+    p.add_argument("--bvh-scale", type=positive_float, default=0.01, metavar="M",
                    help="metres per BVH unit (default 0.01: centimetres)")
     p.add_argument("--bvh-up", choices=("y", "z"), default="y", help="the BVH file's up axis (default y)")
     p.add_argument("--joint-map", metavar="JSON", help='JSON file {"source joint": "asset joint", ...} for other names')
     p.add_argument("--reference-pose", metavar="JSON",
                    help="MPFB2 pose file: the asset pose the source's rest pose corresponds to (e.g. a T-pose)")
-    p.add_argument("--root-scale", type=float, metavar="F",
+    p.add_argument("--root-scale", type=positive_float, metavar="F",
                    help="scale of root motion (default: the variant's hip height over the source's)")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set (default bodyShape)")
 
@@ -79,7 +81,7 @@ def run(args) -> int:
 
     from ..errors import InputError, ParameterError
     from ..usdio.motion_io import animate_asset, animation_name, same_file
-    from ..usdio.stage import check_output_path
+    from ..usdio.stage import check_output_path, protect_inputs
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
@@ -87,6 +89,7 @@ def run(args) -> int:
         raise InputError(f"{out}: --out must differ from the input asset (the input is never changed)")
     if same_file(args.animation, out):
         raise InputError(f"{out}: --out must differ from --animation (the motion file is never changed)")
+    protect_inputs(out, args.asset, args.animation, args.joint_map, args.reference_pose)
     if args.root_scale is not None and not (np.isfinite(args.root_scale) and args.root_scale > 0):
         raise ParameterError(f"--root-scale must be positive, got {args.root_scale}")
     joint_map = None

@@ -26,10 +26,11 @@ def run(args) -> int:
 
     from ..usdio import skel as skel_io
     from ..usdio.bodies import read_variant
-    from ..usdio.stage import check_output_path, open_stage
+    from ..usdio.stage import check_output_path, open_stage, protect_inputs
     from ..usdio.variants import export_variant
 
     out = check_output_path(args.out)
+    protect_inputs(out, args.file)
     # Checks the input (--out differs from FILE, the variant exists) and that the flattened result
     # reproduces the variant before anything is written.
     export_variant(args.file, args.variant, out, variant_set=args.variant_set)

@@ -49,11 +49,11 @@ def run(args) -> int:
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio.model import write_model
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, args.examples)
+    protect_inputs(out, args.template, args.examples)
     t0 = time.perf_counter()
 
     show = args.progress or sys.stderr.isatty()

@@ -13,10 +13,12 @@ example:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
+
     p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
     p.add_argument("--template", required=True, metavar="T", help="template asset")
     p.add_argument("--sex", choices=("female", "male"), default="female", help="sex of every body (default female)")
-    p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--scale", type=positive_float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
@@ -31,11 +33,11 @@ def run(args) -> int:
     from ..types import BodySet
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, *args.files)
+    protect_inputs(out, args.template, *args.files)
     if not (np.isfinite(args.scale) and args.scale > 0):
         raise ParameterError(f"--scale {args.scale}: expected a positive number")
     template = skel_io.read_template(args.template)

@@ -19,6 +19,8 @@ examples:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
+
     p.add_argument("file", help="USD, OBJ or PLY file")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
@@ -29,7 +31,7 @@ def add_arguments(p):
     v.add_argument("--all-variants", action="store_true", help="measure every variant")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
     p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
-    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+    p.add_argument("--mesh-scale", type=positive_float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")

@@ -25,6 +25,8 @@ example:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
+
     p.add_argument("model", metavar="MODEL", help="model asset from `usdbody fit`")
     p.add_argument("body", metavar="BODY", help="rigged asset, correspondence set, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
@@ -37,7 +39,7 @@ def add_arguments(p):
     p.add_argument("--allow-other-sex", action="store_true",
                    help="modify a body whose sex differs from the model's examples")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex when the file does not record it")
-    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+    p.add_argument("--mesh-scale", type=positive_float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--exact", action="store_true",
@@ -79,15 +81,16 @@ def run(args) -> int:
     import time
 
     from ..errors import InputError, ParameterError
+    from ..limits import check_physical
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..usdio.variants import ShapeVariant, write_variant_asset
 
     t0 = time.perf_counter()
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.model, args.body, args.template)
+    protect_inputs(out, args.model, args.body, args.template)
     specs = [parse_variant_spec(s) for s in args.variant]
     names = [n for n, _ in specs]
     if len(set(names)) != len(names):
@@ -95,7 +98,7 @@ def run(args) -> int:
     if not valid_identifier(args.variant_set):
         raise ParameterError(f"--variant-set {args.variant_set!r} is not a valid USD identifier")
     model, template, template_path = load_model_and_template(args.model, args.template)
-    refuse_overwriting_inputs(out, template_path)
+    protect_inputs(out, template_path)
     bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex,
                          mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)
     if len(bodies) != 1:
@@ -105,7 +108,13 @@ def run(args) -> int:
     source = parse_assignments(args.source, "--source") if args.source else None
     modifier = BodyModifier(model, template, rigged, loaded.sex, source, allow_other_sex=args.allow_other_sex)
     targets = [model.parameter_vector(values, base=modifier.source, what=f"--variant {n}") for n, values in specs]
+    check_physical(model.parameter_names, modifier.source, "--source" if source else f"{args.body}: measured")
+    if source:  # the given source values take the targets' checks; measured ones are the body's own
+        model.check_range([v if p in source else i.mean for p, v, i in
+                           zip(model.parameter_names, modifier.source, model.parameters_)],
+                          args.allow_extrapolation, what="--source")
     for (n, _), x in zip(specs, targets):
+        check_physical(model.parameter_names, x, f"--variant {n}:")
         model.check_range(x, args.allow_extrapolation, what=f"--variant {n}:")
     params = model.parameter_names
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),

@@ -35,11 +35,11 @@ def run(args) -> int:
     from ..makehuman import MakeHumanSource, build_template, sample_population
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template)
+    protect_inputs(out, args.template)
     if args.count < 1:
         raise ParameterError(f"--count {args.count}: expected at least 1")
     if not -1.0 < args.skew < 1.0:

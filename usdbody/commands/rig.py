@@ -15,13 +15,15 @@ example:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
+
     p.add_argument("body", metavar="BODY", help="correspondence set, USD asset, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
     p.add_argument("--template", required=True, metavar="T", help="template asset")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
-    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+    p.add_argument("--mesh-scale", type=positive_float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
@@ -48,11 +50,11 @@ def run(args) -> int:
     from ..skinning import skin_pose
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.body, args.template)
+    protect_inputs(out, args.body, args.template)
     template = skel_io.read_template(args.template)
     bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex,
                          mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)

@@ -28,16 +28,18 @@ def run(args) -> int:
     from ..bodyvector import rebind
     from ..modifier import measure_params, parse_assignments
     from ..usdio import skel as skel_io
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..errors import ParameterError
+    from ..limits import check_physical
     from .modify import load_model_and_template
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.model, args.template)
+    protect_inputs(out, args.model, args.template)
     if not valid_identifier(args.name):
         raise ParameterError(f"--name {args.name!r} is not a valid USD identifier")
-    model, template, _ = load_model_and_template(args.model, args.template)
+    model, template, template_path = load_model_and_template(args.model, args.template)
+    protect_inputs(out, template_path)
     values = {}
     for item in args.set:
         for k, v in parse_assignments(item, "--set").items():
@@ -46,6 +48,7 @@ def run(args) -> int:
             values[k] = v
     base = np.array([p.mean for p in model.parameters_])
     x = model.parameter_vector(values, base=base, what="--set")
+    check_physical(model.parameter_names, x, "--set")
     model.check_range(x, args.allow_extrapolation, what="--set")
     shape = model.synthesize(template, x)
     sexes = sorted(set(model.sexes_))

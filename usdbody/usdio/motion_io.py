@@ -62,14 +62,10 @@ EXTENT_PAD = 1e-4  # metres added on every side of an animated extent
 
 
 def same_file(a, b) -> bool:
-    """Whether paths ``a`` and ``b`` name one file (resolved paths, or the same inode when both exist)."""
-    a, b = Path(a), Path(b)
-    if a.resolve() == b.resolve():
-        return True
-    try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
-    except OSError:
-        return False
+    """Whether paths ``a`` and ``b`` name one file (real paths, or the same inode when both exist)."""
+    from ..atomic import same_file as _same
+
+    return _same(a, b)
 
 
 # --- reading -------------------------------------------------------------------

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +13,8 @@ from pxr import Sdf, Usd, UsdGeom
 
 from ..atomic import atomic_path
 from ..atomic import check_output_path as _check_output_path
-from ..errors import OutputError, UsdFormatError
+from ..atomic import refuse_overwriting_inputs
+from ..errors import OutputError, ParameterError, UsdFormatError
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
 TIME_CODES_PER_SECOND = 24.0
@@ -43,30 +48,198 @@ def save_stage(stage: Usd.Stage, path) -> Path:
     return save_layer(stage.GetRootLayer(), path)
 
 
+def _non_finite_attribute(layer: Sdf.Layer):
+    """(attribute path, time or None) of the first float-valued opinion in ``layer`` that is NaN or infinite.
+
+    Writers author float32 points and extents: a float64 beyond float32's range becomes inf on the
+    way in, so checking the layer catches every writer at once.
+    """
+    found = []
+
+    def visit(path):
+        if found or not path.IsPropertyPath():
+            return
+        spec = layer.GetAttributeAtPath(path)
+        if not spec:
+            return
+        type_name = str(spec.typeName)
+        if not type_name.startswith(("float", "double", "half", "point", "vector", "normal", "color", "matrix",
+                                     "texCoord", "quat", "frame")):
+            return
+        values = [(None, spec.default)] if spec.HasDefaultValue() else []
+        values += [(t, layer.QueryTimeSample(path, t)) for t in layer.ListTimeSamplesForPath(path)]
+        for t, v in values:
+            if v is None:
+                continue
+            try:
+                a = np.asarray(v, dtype=np.float64)
+            except (TypeError, ValueError):
+                continue
+            if not np.isfinite(a).all():
+                found.append((path.StripAllVariantSelections() if path.ContainsPrimVariantSelection() else path, t))
+                return
+
+    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    return found[0] if found else None
+
+
 def save_layer(layer: Sdf.Layer, path) -> Path:
-    """Export a layer to ``path`` atomically; the format follows the suffix."""
+    """Export a layer to ``path`` atomically; the format follows the suffix.
+
+    ParameterError, before anything is written, when any float value in the layer is NaN or
+    infinite (a number too large for float32 becomes infinite); OutputError when USD cannot write
+    the file (a full disk, for example), with no temp file left behind.
+    """
     path = check_output_path(path)
+    bad = _non_finite_attribute(layer)
+    if bad is not None:
+        at = "" if bad[1] is None else f" at time {bad[1]:g}"
+        raise ParameterError(f"{path}: not written: {bad[0]}{at} would hold NaN or infinite values "
+                             f"(a number beyond float32's range, about 3.4e38, or an impossible input value)")
     with atomic_path(path) as tmp:
-        if not layer.Export(tmp):
-            raise OutputError(f"{path}: USD could not write the file")
+        try:
+            with quiet_usd() as said:
+                ok = layer.Export(tmp)
+        except Exception as exc:  # pxr raises Tf.ErrorException, e.g. on a full disk
+            raise OutputError(f"{path}: USD could not write the file ({_usd_reason(exc, said())})") from None
+        if not ok:
+            raise OutputError(f"{path}: USD could not write the file ({_usd_reason(None, said())})")
     return path
 
 
-def open_stage(path) -> Usd.Stage:
-    """Open a USD file; UsdFormatError naming the file when it is missing or unreadable."""
+# --- reading -------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def quiet_usd():
+    """Capture what USD's C++ code prints on file descriptor 2 (TF_WARN, TF_RUNTIME_ERROR) while the
+    block runs; yields a function returning the captured text. usdbody reports in its own words."""
+    captured = {"text": ""}
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to keep quiet
+        yield lambda: captured["text"]
+        return
+    with tempfile.TemporaryFile() as sink:
+        try:
+            import sys
+
+            sys.stderr.flush()
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield lambda: captured["text"]
+            finally:
+                os.dup2(saved, 2)
+        finally:
+            os.close(saved)
+            sink.seek(0)
+            captured["text"] = sink.read().decode("utf-8", "replace")
+
+
+def _usd_line(text: str) -> str:
+    """USD's own words from one diagnostic, without the C++ function, file and line in front."""
+    text = text.strip()
+    text = re.sub(r"^(Warning|Error|Coding Error|Runtime Error|Fatal Error)?:?\s*in \S+ at line \d+ of \S+ -- ", "", text)
+    text = re.sub(r"^Error in '[^']*' at line \d+ in file \S+ : ", "", text)
+    text = re.sub(r" \((instantiating stage|opening layer) on stage @[^)]*\)$", "", text)
+    text = re.sub(r"[;,]? skipping\.?$", "", text.strip())
+    return text.strip().strip("'").strip()
+
+
+def _usd_reason(exc, printed: str = "") -> str:
+    lines = []
+    if exc is not None:
+        try:
+            lines = str(exc).strip().splitlines()
+        except UnicodeDecodeError:  # USD quotes the offending bytes, which need not be UTF-8
+            lines = ["the file holds bytes that are not UTF-8 text"]
+    lines += [ln for ln in printed.splitlines() if ln.strip()]
+    for ln in reversed(lines):
+        ln = _usd_line(ln.rsplit(" : ", 1)[-1] if " : " in ln else ln)
+        if ln:
+            return ln
+    return "unknown error"
+
+
+def _text_encoding_problem(path: Path) -> str | None:
+    """Where a .usda's bytes stop being UTF-8 (USD's text format is UTF-8), or None."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(6)
+            if head != b"#usda ":
+                return None
+            data = head + f.read()
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        return f"line {line}: byte 0x{data[exc.start]:02x} is not UTF-8 text (save the file as UTF-8)"
+    return None
+
+
+def composition_errors(stage: Usd.Stage) -> list:
+    """USD's composition errors (missing, cyclic or self sublayers and references), one line each."""
+    return [_usd_line(str(e)) for e in stage.GetCompositionErrors()]
+
+
+def open_stage(path, allow_composition_errors: bool = False) -> Usd.Stage:
+    """Open a USD file; UsdFormatError naming the file when it is missing, unreadable or does not compose.
+
+    USD's own diagnostics are kept off stderr; a composition error (a missing or cyclic sublayer,
+    reference or payload) is reported in one line, unless ``allow_composition_errors`` (for files
+    whose arcs are optional, like a model's preview of its template).
+    """
     path = Path(path)
     if not path.is_file():
         raise UsdFormatError(f"{path}: no such file")
+    problem = _text_encoding_problem(path)
+    if problem:
+        raise UsdFormatError(f"{path}: not a readable USD file ({problem})")
+    stage = None
     try:
-        stage = Usd.Stage.Open(str(path))
+        with quiet_usd() as said:
+            stage = Usd.Stage.Open(str(path))
     except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
-        lines = str(exc).strip().splitlines()
-        # Keep USD's own words, not the C++ function and source line in front of them.
-        why = lines[-1].strip().rsplit(" : ", 1)[-1].strip("'") if lines else "unknown error"
-        raise UsdFormatError(f"{path}: not a readable USD file ({why})") from None
+        raise UsdFormatError(f"{path}: not a readable USD file ({_usd_reason(exc, said())})") from None
     if stage is None:
-        raise UsdFormatError(f"{path}: not a readable USD file")
+        raise UsdFormatError(f"{path}: not a readable USD file ({_usd_reason(None, said())})")
+    errors = composition_errors(stage)
+    if errors and not allow_composition_errors:
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        raise UsdFormatError(f"{path}: does not compose: {errors[0]}{more}")
     return stage
+
+
+def input_files(path) -> list:
+    """Every local file an input pulls in: itself and, for USD, every layer of its layer stack and the
+    layers and assets its sublayers, references, payloads and asset attributes name, recursively.
+
+    Returns resolved real paths (symlinks followed). A file that cannot be read yields only itself:
+    the command's reader reports the problem.
+    """
+    path = Path(path)
+    files = [os.path.realpath(path)]
+    if path.suffix.lower() not in USD_SUFFIXES or not path.is_file() or _text_encoding_problem(path):
+        return files
+    try:
+        from pxr import UsdUtils
+
+        with quiet_usd():
+            layers, assets, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(path)))
+    except Exception:
+        return files
+    for item in [lyr.realPath for lyr in layers] + [str(a) for a in assets]:
+        if item and not Sdf.Layer.IsAnonymousLayerIdentifier(item):
+            files.append(os.path.realpath(item))
+    return list(dict.fromkeys(files))
+
+
+def protect_inputs(out, *inputs) -> None:
+    """OutputError when ``out`` is any input or any file an input pulls in (see :func:`input_files`)."""
+    files = [f for given in inputs if given for f in input_files(given)]
+    refuse_overwriting_inputs(out, *files)
 
 
 def stage_to_metres_yup(stage: Usd.Stage) -> np.ndarray:

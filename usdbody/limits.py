@@ -1,0 +1,64 @@
+"""Hard limits on numbers from the command line: positive finite scales and physically possible bodies."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from .errors import ParameterError
+
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+# What a living adult human can measure, whatever the model's sample: no flag lifts these. Wider than
+# any sample (the tallest and shortest recorded adults, essential fat to extreme obesity), so they only
+# stop numbers that cannot be a body.
+PHYSICAL_RANGES = {
+    "stature_cm": (50.0, 275.0),
+    "fat_percent": (1.0, 75.0),
+    "hip_waist_ratio": (0.5, 3.0),
+    "neck_cm": (15.0, 100.0),
+    "waist_cm": (30.0, 300.0),
+    "abdomen_cm": (30.0, 300.0),
+    "hip_cm": (40.0, 300.0),
+    "chest_cm": (40.0, 300.0),
+    "thigh_cm": (15.0, 200.0),
+    "upper_arm_cm": (8.0, 120.0),
+    "calf_cm": (10.0, 120.0),
+}
+# Any other parameter: finite and of a size a body's measurement can have.
+OTHER_LIMIT = 1e4
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 that float32 can hold (scales, sizes)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and 0.0 < value <= FLOAT32_MAX):
+        raise argparse.ArgumentTypeError(f"{text}: expected a finite number greater than 0")
+    return value
+
+
+def check_physical(names, values, what: str) -> None:
+    """ParameterError naming ``what``, the parameter, its value and the physical range when a value
+    cannot belong to a human body. names : (n,) str ; values : (n,) float."""
+    for name, v in zip(names, np.asarray(values, dtype=np.float64).ravel()):
+        lo, hi = PHYSICAL_RANGES.get(name, (-OTHER_LIMIT, OTHER_LIMIT))
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ParameterError(f"{what} {name}={v:g} is outside the physical range {lo:g}..{hi:g} of a human "
+                                 f"body (a hard limit; --allow-extrapolation does not lift it)")
+
+
+def check_finite32(values, what: str) -> np.ndarray:
+    """``values`` as float64, ParameterError naming ``what`` unless every value is finite and fits in
+    float32 (what USD points and extents are stored as)."""
+    a = np.asarray(values, dtype=np.float64)
+    bad = ~np.isfinite(a) | (np.abs(a) > FLOAT32_MAX)
+    if bad.any():
+        i = int(np.flatnonzero(bad.ravel())[0])
+        raise ParameterError(f"{what}: value {a.ravel()[i]:g} (element {i}) is not a finite number float32 can "
+                             f"hold (|x| <= {FLOAT32_MAX:.3g})")
+    return a
