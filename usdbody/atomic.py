@@ -48,7 +48,8 @@ def refuse_overwriting_inputs(out, *inputs) -> None:
     for given in inputs:
         if given and same_file(given, out):
             same = "" if str(given) == str(out) else f" ({os.path.realpath(given)})"
-            raise OutputError(f"{out}: is also an input of this command{same}; write the result to another file")
+            raise OutputError(f"{out}: is also an input of this command{same}; --out must differ from every "
+                              f"input and every layer it pulls in")
 
 
 def _file_mode() -> int:

@@ -8,24 +8,17 @@ import math
 import numpy as np
 
 from .errors import ParameterError
+from .plausibility import FAT_PERCENT_RANGE, GIRTH_RANGES_CM, HIP_WAIST_RATIO_RANGE, STATURE_RANGE_M
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
-# What a living adult human can measure, whatever the model's sample: no flag lifts these. Wider than
-# any sample (the tallest and shortest recorded adults, essential fat to extreme obesity), so they only
-# stop numbers that cannot be a body.
+# What a human body can measure, whatever the model's sample: the plausibility guard's physical ranges,
+# which no flag lifts (--allow-extrapolation only widens the trust in the model, not what a body is).
 PHYSICAL_RANGES = {
-    "stature_cm": (50.0, 275.0),
-    "fat_percent": (1.0, 75.0),
-    "hip_waist_ratio": (0.5, 3.0),
-    "neck_cm": (15.0, 100.0),
-    "waist_cm": (30.0, 300.0),
-    "abdomen_cm": (30.0, 300.0),
-    "hip_cm": (40.0, 300.0),
-    "chest_cm": (40.0, 300.0),
-    "thigh_cm": (15.0, 200.0),
-    "upper_arm_cm": (8.0, 120.0),
-    "calf_cm": (10.0, 120.0),
+    "stature_cm": tuple(100.0 * v for v in STATURE_RANGE_M),
+    "fat_percent": FAT_PERCENT_RANGE,
+    "hip_waist_ratio": HIP_WAIST_RATIO_RANGE,
+    **GIRTH_RANGES_CM,
 }
 # Any other parameter: finite and of a size a body's measurement can have.
 OTHER_LIMIT = 1e4

@@ -86,8 +86,8 @@ def check_influences(joint_indices: np.ndarray, joint_weights: np.ndarray, n_joi
     off = np.abs(sums - 1.0) > WEIGHT_SUM_TOLERANCE
     if off.any():
         v = int(np.argmax(np.abs(sums - 1.0)))
-        raise UsdFormatError(f"{where}: {int(off.sum())} vertices' joint weights do not sum to 1 (vertex {v}: "
-                             f"{sums[v]:.6g}); UsdSkel does not normalise them, so re-export with normalised weights")
+        raise UsdFormatError(f"{where}: skin weights of vertex {v} sum to {sums[v]:.6g}, expected 1 "
+                             f"({int(off.sum())} vertices off; UsdSkel does not normalise weights)")
 
 
 def check_geom_bind(m: np.ndarray, where: str) -> None:

@@ -108,14 +108,14 @@ def run(args) -> int:
     source = parse_assignments(args.source, "--source") if args.source else None
     modifier = BodyModifier(model, template, rigged, loaded.sex, source, allow_other_sex=args.allow_other_sex)
     targets = [model.parameter_vector(values, base=modifier.source, what=f"--variant {n}") for n, values in specs]
-    check_physical(model.parameter_names, modifier.source, "--source" if source else f"{args.body}: measured")
     if source:  # the given source values take the targets' checks; measured ones are the body's own
         model.check_range([v if p in source else i.mean for p, v, i in
                            zip(model.parameter_names, modifier.source, model.parameters_)],
                           args.allow_extrapolation, what="--source")
+    check_physical(model.parameter_names, modifier.source, "--source" if source else f"{args.body}: measured")
     for (n, _), x in zip(specs, targets):
-        check_physical(model.parameter_names, x, f"--variant {n}:")
         model.check_range(x, args.allow_extrapolation, what=f"--variant {n}:")
+        check_physical(model.parameter_names, x, f"--variant {n}:")
     params = model.parameter_names
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]

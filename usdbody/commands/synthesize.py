@@ -48,8 +48,8 @@ def run(args) -> int:
             values[k] = v
     base = np.array([p.mean for p in model.parameters_])
     x = model.parameter_vector(values, base=base, what="--set")
-    check_physical(model.parameter_names, x, "--set")
     model.check_range(x, args.allow_extrapolation, what="--set")
+    check_physical(model.parameter_names, x, "--set")
     shape = model.synthesize(template, x)
     sexes = sorted(set(model.sexes_))
     body = rebind(template, shape.points, shape.joints, name=args.name)

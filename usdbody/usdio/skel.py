@@ -9,6 +9,7 @@ import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import TopologyError, UsdFormatError
+from ..rigcheck import check_template
 from ..types import JointRegressor, Rig, Template
 from . import stage as stage_io
 
@@ -259,10 +260,12 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     if st and st.HasAuthoredValue():
         uvs = np.array(st.ComputeFlattened(), dtype=np.float32)
     info = root.GetCustomDataByKey("usdbody") or {}
-    return Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
+    t = Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
                     joint_indices=ji, joint_weights=jw.reshape(len(points), n_inf),
                     geom_bind_transform=stage_io.matrices_to_internal(gb, k), name=root.GetName(),
                     info=_unplain(dict(info)), joint_regressor=_read_regressor(skel_prim))
+    check_template(t, f"{where}:{root.GetPath()}")  # corrupt rigs stop here, before any computation
+    return t
 
 
 def read_template(path, prim_path: str | None = None) -> Template:

@@ -49,7 +49,8 @@ def save_stage(stage: Usd.Stage, path) -> Path:
 
 
 def _non_finite_attribute(layer: Sdf.Layer):
-    """(attribute path, time or None) of the first float-valued opinion in ``layer`` that is NaN or infinite.
+    """(attribute path, time or None) of the first float-valued opinion in ``layer`` that is NaN or infinite
+    (a model's ``usdBody:data:*`` arrays excepted).
 
     Writers author float32 points and extents: a float64 beyond float32's range becomes inf on the
     way in, so checking the layer catches every writer at once.
@@ -60,7 +61,8 @@ def _non_finite_attribute(layer: Sdf.Layer):
         if found or not path.IsPropertyPath():
             return
         spec = layer.GetAttributeAtPath(path)
-        if not spec:
+        # Geometry and skeleton data only: a model's statistics may hold NaN on purpose (unset bounds).
+        if not spec or spec.name.startswith("usdBody:data:"):
             return
         type_name = str(spec.typeName)
         if not type_name.startswith(("float", "double", "half", "point", "vector", "normal", "color", "matrix",
