@@ -419,13 +419,20 @@ def calibrate(
     """
     cons = parse_constraints(constraints)
     bounds = _check_bounds(bounds)
-    parts = [_constraint_rows(data, c) for c in cons]
-    n = parts[0][0].shape[1]
-    if any(p[0].shape[1] != n for p in parts):
-        raise ParameterError("calibration variables have different numbers of examples")
-    a, t = _system([p[0] for p in parts], n)
-    w = _least_norm(a, t) if bounds is None else _bounded(a, t, bounds)
-    w = w * (n / w.sum())  # remove round-off so mean(w) = 1 to the last bit
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            parts = [_constraint_rows(data, c) for c in cons]
+            n = parts[0][0].shape[1]
+            if any(p[0].shape[1] != n for p in parts):
+                raise ParameterError("calibration variables have different numbers of examples")
+            a, t = _system([p[0] for p in parts], n)
+            w = _least_norm(a, t) if bounds is None else _bounded(a, t, bounds)
+            w = w * (n / w.sum())  # remove round-off so mean(w) = 1 to the last bit
+    except FloatingPointError:
+        raise CalibrationError(f"calibration cannot satisfy {'; '.join(map(str, cons))}: the weights overflow "
+                               f"(a target far beyond what reweighting this sample can reach)") from None
+    if not np.isfinite(w).all():
+        raise CalibrationError(f"calibration cannot satisfy {'; '.join(map(str, cons))}: the weights are not finite")
     after = []
     for con in cons:
         x = np.column_stack([_column(data, r) for r in con.regressors])
@@ -437,9 +444,10 @@ def calibrate(
             ) from None
     # The solve is exact for a consistent system; contradictory constraints (two slopes for the
     # same pair) come back as a least-squares compromise that meets neither.
-    for con, coef, icpt in zip(cons, after, (p[1] for p in parts)):
+    for con, coef, icpt, before in zip(cons, after, (p[1] for p in parts), (p[2] for p in parts)):
         want = np.array([icpt, *con.coefficients])
-        scale = max(1.0, float(np.abs(want).max()))
+        # Relative to the data's own coefficients, not the target: a huge target must not widen its own check.
+        scale = max(1.0, float(np.abs(before).max()))
         if not np.all(np.isfinite(coef)) or np.abs(coef - want).max() > 1e-6 * scale:
             raise CalibrationError(
                 f"calibration cannot satisfy {con}: the weighted fit reaches coefficients "

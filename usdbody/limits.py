@@ -55,3 +55,18 @@ def check_finite32(values, what: str) -> np.ndarray:
         raise ParameterError(f"{what}: value {a.ravel()[i]:g} (element {i}) is not a finite number float32 can "
                              f"hold (|x| <= {FLOAT32_MAX:.3g})")
     return a
+
+
+def check_parameters(model, x, allow_extrapolation: bool, what: str, checked=None) -> None:
+    """A target or source vector x (p,) for a BodyShapeModel: the model's sample-range check (warns, or
+    refuses beyond 3 SD unless ``allow_extrapolation``) and the physical limits (always refused).
+
+    checked : names whose values come from the user (default all); the others take only the physical check.
+    """
+    names = model.parameter_names
+    if allow_extrapolation:  # refuse the impossible before warning about the merely unusual
+        check_physical(names, x, what)
+    given = [v if checked is None or p in checked else info.mean
+             for p, v, info in zip(names, np.asarray(x, dtype=np.float64), model.parameters_)]
+    model.check_range(given, allow_extrapolation, what=what)
+    check_physical(names, x, what)

@@ -8,6 +8,7 @@ import numpy as np
 
 from .atomic import write_text
 from .errors import InputError, OutputError, TopologyError
+from .limits import check_finite32
 
 MESH_SUFFIXES = (".obj", ".ply")
 
@@ -81,7 +82,7 @@ def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.nd
     if not np.isfinite(verts).all():
         bad = int(np.argmax(~np.isfinite(verts).all(axis=1)))
         raise InputError(f"{path}: vertex {bad} has a non-finite coordinate {verts[bad].tolist()}")
-    pts = verts * float(scale)
+    pts = check_finite32(verts * float(scale), f"{path}: vertex coordinates (times the scale {scale:g})")
     if up.lower() == "z":
         pts = np.stack([pts[:, 0], pts[:, 2], -pts[:, 1]], axis=1)
     elif up.lower() != "y":

@@ -81,7 +81,7 @@ def run(args) -> int:
     import time
 
     from ..errors import InputError, ParameterError
-    from ..limits import check_physical
+    from ..limits import check_parameters
     from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
     from ..usdio.stage import protect_inputs
@@ -108,14 +108,11 @@ def run(args) -> int:
     source = parse_assignments(args.source, "--source") if args.source else None
     modifier = BodyModifier(model, template, rigged, loaded.sex, source, allow_other_sex=args.allow_other_sex)
     targets = [model.parameter_vector(values, base=modifier.source, what=f"--variant {n}") for n, values in specs]
-    if source:  # the given source values take the targets' checks; measured ones are the body's own
-        model.check_range([v if p in source else i.mean for p, v, i in
-                           zip(model.parameter_names, modifier.source, model.parameters_)],
-                          args.allow_extrapolation, what="--source")
-    check_physical(model.parameter_names, modifier.source, "--source" if source else f"{args.body}: measured")
+    # Given source values take the targets' checks; measured ones only the physical limits.
+    check_parameters(model, modifier.source, args.allow_extrapolation, "--source" if source else
+                     f"{args.body}: measured", checked=source or ())
     for (n, _), x in zip(specs, targets):
-        model.check_range(x, args.allow_extrapolation, what=f"--variant {n}:")
-        check_physical(model.parameter_names, x, f"--variant {n}:")
+        check_parameters(model, x, args.allow_extrapolation, f"--variant {n}:")
     params = model.parameter_names
     variants = [ShapeVariant("original", rigged, params, tuple(modifier.source), tuple(modifier.source),
                              tuple(modifier.source))]

@@ -31,7 +31,7 @@ def run(args) -> int:
     from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..errors import ParameterError
-    from ..limits import check_physical
+    from ..limits import check_parameters
     from .modify import load_model_and_template
 
     out = check_output_path(args.out)
@@ -48,8 +48,7 @@ def run(args) -> int:
             values[k] = v
     base = np.array([p.mean for p in model.parameters_])
     x = model.parameter_vector(values, base=base, what="--set")
-    model.check_range(x, args.allow_extrapolation, what="--set")
-    check_physical(model.parameter_names, x, "--set")
+    check_parameters(model, x, args.allow_extrapolation, "--set")
     shape = model.synthesize(template, x)
     sexes = sorted(set(model.sexes_))
     body = rebind(template, shape.points, shape.joints, name=args.name)
