@@ -53,7 +53,7 @@ def _f(name, path, message, severity=ERROR):
     return Finding(name, severity, str(path), message)
 
 
-@rule("The stage names a defaultPrim, an upAxis and metersPerUnit.")
+@rule("The stage names a defaultPrim, an upAxis and a positive metersPerUnit.")
 def stage_metadata(stage):
     out = []
     layer = stage.GetRootLayer()
@@ -63,6 +63,10 @@ def stage_metadata(stage):
         out.append(_f("stage_metadata", "/", "upAxis is not authored"))
     if not stage.HasAuthoredMetadata(UsdGeom.Tokens.metersPerUnit):
         out.append(_f("stage_metadata", "/", "metersPerUnit is not authored"))
+    else:
+        mpu = UsdGeom.GetStageMetersPerUnit(stage)
+        if not (np.isfinite(mpu) and mpu > 0):
+            out.append(_f("stage_metadata", "/", f"metersPerUnit is {mpu:g}; expected a positive number"))
     return out
 
 
@@ -227,8 +231,8 @@ def joint_paths(stage):
     return out
 
 
-@rule("Skeleton bindTransforms are finite and invertible; restTransforms composed down the hierarchy "
-      "give the bindTransforms (warning).")
+@rule("Skeleton bindTransforms and restTransforms are finite and invertible; restTransforms composed down "
+      "the hierarchy give the bindTransforms (warning).")
 def bind_transforms_invertible(stage):
     out = []
     for skel in _skeletons(stage):
@@ -246,7 +250,14 @@ def bind_transforms_invertible(stage):
                           f"{bad.size} bindTransforms are non-finite or singular (|det| <= {SINGULAR_DET:g}): {names}"))
             continue
         rest = _values(skel.GetRestTransformsAttr())
-        if rest is None or rest.shape != bind.shape or not np.isfinite(rest).all() or _joint_problems(joints):
+        if rest is not None and rest.shape == bind.shape:
+            bad = np.flatnonzero(~_invertible(rest))
+            if bad.size:
+                names = [joints[i] for i in bad[:3]]
+                out.append(_f("bind_transforms_invertible", skel.GetPath(),
+                              f"{bad.size} restTransforms are non-finite or singular: {names}"))
+                continue
+        if rest is None or rest.shape != bind.shape or _joint_problems(joints):
             continue
         parents = UsdSkel.Topology(Vt.TokenArray(joints)).GetParentIndices()
         world = np.empty_like(rest)
@@ -259,6 +270,46 @@ def bind_transforms_invertible(stage):
             out.append(_f("bind_transforms_invertible", skel.GetPath(),
                           f"restTransforms composed through the hierarchy differ from bindTransforms for "
                           f"{off.size} joints (worst {joints[worst]!r}: {err[worst]:.3g})", WARNING))
+    return out
+
+
+def _invertible(m: np.ndarray) -> np.ndarray:
+    """m : (n, 4, 4) -> (n,) bool: finite, with |det| of the 3x3 part above SINGULAR_DET."""
+    finite = np.isfinite(m).all(axis=(1, 2))
+    det = np.zeros(len(m))
+    det[finite] = np.linalg.det(m[finite][:, :3, :3])
+    return finite & (np.abs(det) > SINGULAR_DET)
+
+
+@rule("A skinned Mesh's geomBindTransform is finite and invertible.")
+def geom_bind_transform(stage):
+    out = []
+    for prim, b in _skinned_meshes(stage):
+        m = _values(b.GetGeomBindTransformAttr())
+        if m is not None and not _invertible(m.reshape(1, 4, 4))[0]:
+            out.append(_f("geom_bind_transform", prim.GetPath(),
+                          f"geomBindTransform {m.tolist()} is non-finite or singular; skinning divides by it"))
+    return out
+
+
+@rule("Mesh faceVertexCounts are 3 or more and add up to faceVertexIndices, which are in range of the points.")
+def face_indices(stage):
+    out = []
+    for p in _prims(stage, UsdGeom.Mesh):
+        mesh = UsdGeom.Mesh(p)
+        counts = _values(mesh.GetFaceVertexCountsAttr(), np.int64)
+        idx = _values(mesh.GetFaceVertexIndicesAttr(), np.int64)
+        pts = mesh.GetPointsAttr().Get()
+        if counts is None or idx is None or pts is None:
+            continue
+        n = len(pts)
+        if (counts < 3).any() or int(counts.sum()) != len(idx):
+            out.append(_f("face_indices", p.GetPath(), f"faceVertexCounts sum to {int(counts.sum())} for "
+                                                       f"{len(idx)} faceVertexIndices (or a face has < 3 corners)"))
+        bad = (idx < 0) | (idx >= n)
+        if bad.any():
+            out.append(_f("face_indices", p.GetPath(), f"{int(bad.sum())} faceVertexIndices outside [0, {n - 1}] "
+                                                       f"(first {int(idx[bad][0])} at {int(np.argmax(bad))})"))
     return out
 
 
