@@ -13,6 +13,7 @@ import numpy as np
 from .errors import SourceError
 
 N_BODY_VERTICES = 13380
+MAX_VERTEX_INDEX = 1_000_000  # far above any MakeHuman base mesh's vertex count
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,6 +195,10 @@ def _groups_from_ranges(raw, path: Path) -> dict[str, np.ndarray]:
             raise SourceError(f"{path}: key {name!r}: expected a list of [first, last] index pairs") from None
         if np.any(ranges[:, 1] < ranges[:, 0]) or np.any(ranges < 0):
             raise SourceError(f"{path}: key {name!r}: a range has last < first or a negative index")
+        # Checked before the ranges are expanded: one bad pair must not allocate gigabytes.
+        if len(ranges) and int(ranges[:, 1].max()) >= MAX_VERTEX_INDEX:
+            raise SourceError(f"{path}: key {name!r}: a range reaches vertex {int(ranges[:, 1].max())}; expected "
+                              f"indices below {MAX_VERTEX_INDEX:,} (a MakeHuman base mesh has about 19,000 vertices)")
         idx = np.concatenate([np.arange(a, b + 1) for a, b in ranges]) if len(ranges) else np.zeros(0, np.int64)
         groups[name] = np.unique(idx)
     return groups

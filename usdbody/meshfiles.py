@@ -48,6 +48,15 @@ def _first_difference(faces: np.ndarray, expected: np.ndarray, template) -> str:
     return "the same triangles appear a different number of times"
 
 
+def _reader_problem(exc: Exception) -> str:
+    """What a trimesh loader's exception means for the user (trimesh reports by Python exception)."""
+    if isinstance(exc, KeyError):
+        return f"its header lacks the vertex property {exc}; expected x, y and z"
+    if isinstance(exc, (ValueError, IndexError)) and ("broadcast" in str(exc) or "reshape" in str(exc)):
+        return "malformed or truncated: its element counts do not match the data"
+    return f"malformed or truncated: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+
+
 def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.ndarray:
     """Points of an OBJ/PLY body in template order, in metres, Y-up.
 
@@ -66,7 +75,7 @@ def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.nd
         # process=False and maintain_order=True: never merge or reorder vertices.
         mesh = trimesh.load(str(path), process=False, maintain_order=True, force="mesh")
     except Exception as exc:
-        raise InputError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{path}: cannot be read as a mesh ({_reader_problem(exc)})") from None
     verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0:

@@ -139,8 +139,9 @@ def quiet_usd():
 
 
 def _usd_line(text: str) -> str:
-    """USD's own words from one diagnostic, without the C++ function, file and line in front."""
-    text = text.strip()
+    """USD's own words from one diagnostic on one line, without the C++ function, file and line in front
+    or the anonymous session layers USD names in cycles."""
+    text = re.sub(r",?@anon:[^@]*@", "", " ".join(text.split()))
     text = re.sub(r"^(Warning|Error|Coding Error|Runtime Error|Fatal Error)?:?\s*in \S+ at line \d+ of \S+ -- ", "", text)
     text = re.sub(r"^Error in '[^']*' at line \d+ in file \S+ : ", "", text)
     text = re.sub(r" \((instantiating stage|opening layer) on stage @[^)]*\)$", "", text)
