@@ -380,7 +380,7 @@ def test_13_animate_on_a_bad_joint_index(case, capfd):
         pv.Set(Vt.IntArray.FromNumpy(ji))
 
     _edit(case / "anna.usda", case / "bad.usda", bad_index)
-    refused(["animate", "bad.usda", "--animation", WALK, "--out", "x.usda"], capfd, case, 2, "joint index 999")
+    refused(["animate", "bad.usda", "--animation", WALK, "--out", "x.usda"], capfd, case, 2, "joint indices outside 0..52")
     _edit(case / "anna.usda", case / "sing.usda", _singular_bind)
     refused(["animate", "sing.usda", "--animation", WALK, "--out", "x.usda"], capfd, case, 2, "singular")
 

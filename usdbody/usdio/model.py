@@ -72,6 +72,9 @@ def _read_value(attr: Usd.Attribute):
         a = np.array(v, dtype=np.int64)
     else:
         a = np.array(v, dtype=np.float64)
+    if a.size != int(np.prod(shape, dtype=np.int64)):
+        raise UsdFormatError(f"{attr.GetPath()} holds {a.size} values, its recorded shape {list(shape)} needs "
+                             f"{int(np.prod(shape, dtype=np.int64))} (a truncated or edited model)")
     return a.reshape(shape)
 
 
@@ -155,9 +158,11 @@ def write_model(model: BodyShapeModel, template: Template, template_path, out_pa
 def read_model(path) -> tuple:
     """-> (BodyShapeModel, template path (resolved, may not exist), template checksum)."""
     require_schema()
-    stage = stage_io.open_stage(path)
+    # The /Preview prim references the template, which may have moved (--template then names it).
+    stage = stage_io.open_stage(path, allow_composition_errors=True)
     prim = stage.GetDefaultPrim()
     if not prim or not prim.IsA("BodyShapeModel"):
+        stage_io.check_composition(stage, path)  # a broken arc, not a wrong file, is then the cause
         raise UsdFormatError(f"{path}: defaultPrim is not a BodyShapeModel (expected a model from `usdbody fit`)")
     data = stage.GetPrimAtPath(prim.GetPath().AppendChild(DATA))
     if not data:
@@ -166,7 +171,10 @@ def read_model(path) -> tuple:
     for attr in data.GetAttributes():
         name = attr.GetName()
         if name.startswith(PREFIX):
-            d[name[len(PREFIX):].replace(":", "/")] = _read_value(attr)
+            try:
+                d[name[len(PREFIX):].replace(":", "/")] = _read_value(attr)
+            except UsdFormatError as exc:
+                raise UsdFormatError(f"{path}: {exc}") from None
     try:
         model = BodyShapeModel.from_arrays(d)
     except KeyError as exc:

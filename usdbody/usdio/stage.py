@@ -208,11 +208,17 @@ def open_stage(path, allow_composition_errors: bool = False) -> Usd.Stage:
         raise UsdFormatError(f"{path}: not a readable USD file ({_usd_reason(exc, said())})") from None
     if stage is None:
         raise UsdFormatError(f"{path}: not a readable USD file ({_usd_reason(None, said())})")
+    if not allow_composition_errors:
+        check_composition(stage, path)
+    return stage
+
+
+def check_composition(stage: Usd.Stage, path) -> None:
+    """UsdFormatError naming ``path`` and USD's first composition error, if the stage has any."""
     errors = composition_errors(stage)
-    if errors and not allow_composition_errors:
+    if errors:
         more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
         raise UsdFormatError(f"{path}: does not compose: {errors[0]}{more}")
-    return stage
 
 
 def input_files(path) -> list:
