@@ -385,11 +385,12 @@ def test_13_animate_on_a_bad_joint_index(case, capfd):
     refused(["animate", "sing.usda", "--animation", WALK, "--out", "x.usda"], capfd, case, 2, "singular")
 
 
-def _bvh(depth: int, frames: int = 2) -> str:
-    lines = ["HIERARCHY", "ROOT j0", "{", "  OFFSET 0 0 0", "  CHANNELS 6 Xposition Yposition Zposition "
+def _bvh(depth: int, frames: int = 2, names=None) -> str:
+    names = names or [f"j{k}" for k in range(depth)]
+    lines = ["HIERARCHY", f"ROOT {names[0]}", "{", "  OFFSET 0 0 0", "  CHANNELS 6 Xposition Yposition Zposition "
              "Zrotation Xrotation Yrotation"]
     for k in range(1, depth):
-        lines += [f"JOINT j{k}", "{", "  OFFSET 0 1 0", "  CHANNELS 3 Zrotation Xrotation Yrotation"]
+        lines += [f"JOINT {names[k]}", "{", "  OFFSET 0 1 0", "  CHANNELS 3 Zrotation Xrotation Yrotation"]
     lines += ["End Site", "{", "  OFFSET 0 1 0", "}"] + ["}"] * depth
     n = 6 + 3 * (depth - 1)
     lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.0416667"] + [" ".join(["0"] * n)] * frames
@@ -398,14 +399,16 @@ def _bvh(depth: int, frames: int = 2) -> str:
 
 def test_13_deep_bvh_and_huge_bvh_scale(work, tmp_path, capfd):
     (tmp_path / "deep.bvh").write_text(_bvh(3000))
-    (tmp_path / "ok.bvh").write_text(_bvh(3))
+    (tmp_path / "ok.bvh").write_text(_bvh(3, names=["pelvis", "spine_01", "spine_02"]))
     os.chdir(work)
     refused(["animate", "shapes.usda", "--animation", tmp_path / "deep.bvh", "--out", "x.usda"], capfd, work, 2,
             "deep.bvh", "deep")
     refused(["animate", "shapes.usda", "--animation", tmp_path / "ok.bvh", "--bvh-scale", "1e308", "--out", "x.usda"],
             capfd, work, 2, "--bvh-scale")
-    refused(["animate", "shapes.usda", "--animation", tmp_path / "ok.bvh", "--bvh-scale", "1e30", "--out", "x.usda"],
-            capfd, work, 2, "ok.bvh")
+    (tmp_path / "far.bvh").write_text(_bvh(3, names=["pelvis", "spine_01", "spine_02"]).replace("OFFSET 0 1 0",
+                                                                                                 "OFFSET 0 1e300 0"))
+    refused(["animate", "shapes.usda", "--animation", tmp_path / "far.bvh", "--out", "x.usda"], capfd, work, 2,
+            "far.bvh", "OFFSET")
 
 
 def test_13_population_count_is_capped(tmp_path, capfd):

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError, ParameterError
+from .limits import check_finite32
 from .skinning import forward_kinematics
 from .types import Rig, joint_identifier
 
@@ -459,6 +460,9 @@ def _tokens(text: str):
             yield tok, lineno
 
 
+MAX_BVH_DEPTH = 256  # nesting of JOINT blocks read (each is one level of recursion)
+
+
 def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y") -> Motion:
     """A Biovision hierarchy file as a Motion.
 
@@ -498,7 +502,10 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
 
     names, parents, offsets, channels = [], [], [], []
 
-    def joint_body(name, parent, line):
+    def joint_body(name, parent, line, depth=1):
+        if depth > MAX_BVH_DEPTH:
+            raise InputError(f"{where}: line {line}: joints nest more than {MAX_BVH_DEPTH} deep; expected a "
+                             f"skeleton (a human rig nests 10 to 30 joints deep)")
         take("{")
         me = len(names)
         names.append(name)
@@ -521,7 +528,7 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
                 return
             if tok == "JOINT":
                 child, cl = take()
-                joint_body(child, me, cl)
+                joint_body(child, me, cl, depth + 1)
             elif tok == "End":
                 take("Site")
                 take("{")
@@ -565,7 +572,9 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
         raise InputError(f"{where}: repeated joint names {dup[:5]}")
 
     n = len(names)
-    offsets = np.array(offsets) * scale
+    offsets = check_finite32(np.array(offsets) * scale, f"{where}: OFFSET values times the BVH scale {scale:g}")
+    check_finite32(values[:, [i for i, c in enumerate(c for ch in channels for c in ch) if c.endswith("position")]]
+                   * scale, f"{where}: position channels times the BVH scale {scale:g}")
     local = np.zeros((n_frames, n, 4, 4))
     rest_local = np.zeros((n, 4, 4))
     col = 0

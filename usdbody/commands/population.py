@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import time
 
+MAX_COUNT = 10_000  # bodies held in memory at once (13,380 vertices: about 3.2 GB of float64 points)
+
 NAME = "population"
 HELP = "generate a correspondence set of adult MakeHuman bodies (skewed like the paper's sample)"
 DESCRIPTION = """Generate --count adult bodies of one sex from the MakeHuman targets: random muscle,
 weight, height, proportions and ethnicity, plus moderate random local modifiers (torso, hip,
 stomach, buttocks, breast, legs, arms, neck, pelvis). --skew sets the correlation of the height
 and weight sliders (default -0.6: tall-slim and short-heavy bodies overrepresented, as in the
-paper's sample; 0 for none). Each body stores its generator parameters and the reference joint
+paper's sample; 0 for none). At most 10,000 bodies per set (they are held in memory: about 3 GB;
+make several sets for more). Each body stores its generator parameters and the reference joint
 positions that the template rig's placement rules give on the full MakeHuman mesh.
 
 example:
@@ -40,8 +43,9 @@ def run(args) -> int:
 
     out = check_output_path(args.out)
     protect_inputs(out, args.template)
-    if args.count < 1:
-        raise ParameterError(f"--count {args.count}: expected at least 1")
+    if not 1 <= args.count <= MAX_COUNT:
+        raise ParameterError(f"--count {args.count}: expected 1 to {MAX_COUNT} bodies (a set is held in memory; "
+                             f"write several sets for more)")
     if not -1.0 < args.skew < 1.0:
         raise ParameterError(f"--skew {args.skew}: expected a correlation strictly between -1 and 1")
     t0 = time.perf_counter()
