@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import OutputError
+from .errors import OutputError, WriteFailed
 
 
 def check_output_path(path, suffixes) -> Path:
@@ -85,10 +85,38 @@ def atomic_path(path, suffix: str | None = None):
 
 def write_bytes(path, data: bytes) -> Path:
     """Write bytes to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
+    try:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(data)
+    except OSError as exc:  # a full disk, a quota, an I/O error: the temp file is already gone
+        raise WriteFailed(f"{path}: cannot be written ({exc.strerror or exc}); nothing was written") from None
     return Path(path)
+
+
+@contextlib.contextmanager
+def output_folder_run(folder):
+    """Around a command that writes several files into ``folder``: if it fails, the files it added are
+    removed, and ``folder`` too when the run created it, so a failure leaves no partial folder.
+
+    Files it replaced stay replaced (each was written atomically, so none is half-written).
+    """
+    folder = Path(folder)
+    existed = folder.exists()
+    before = {p for p in folder.rglob("*")} if existed else set()
+    try:
+        yield folder
+    except BaseException:
+        if folder.is_dir():
+            added = sorted((p for p in folder.rglob("*") if p not in before), key=lambda p: len(p.parts),
+                           reverse=True)
+            for p in added:
+                with contextlib.suppress(OSError):
+                    p.rmdir() if p.is_dir() and not p.is_symlink() else p.unlink()
+            if not existed:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+        raise
 
 
 def write_text(path, text: str) -> Path:

@@ -61,6 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that temp files are removed as on Ctrl-C (exit 143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"usdbody: warning: {message}", file=sys.stderr)
 
@@ -82,6 +90,11 @@ def main(argv=None) -> int:
     import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
+    import signal
+    import threading
+
+    on_main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm) if on_main else None
     try:
         with threadpool_limits(limits=1):
             return int(args._run(args) or 0)
@@ -94,8 +107,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"usdbody {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"usdbody {args.command}: terminated (SIGTERM); nothing was left half-written", file=sys.stderr)
+        return 143
     finally:
         warnings.showwarning = old
+        if on_main:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

@@ -43,6 +43,10 @@ class OutputError(InputError):
     """An output path that cannot be written."""
 
 
+class WriteFailed(UsdBodyError):
+    """Writing an output failed part way (a full disk, an I/O error); nothing is left behind (CLI exit 1)."""
+
+
 class ComputationError(UsdBodyError):
     """A computation that failed for a reason other than its input (CLI exit 1)."""
 

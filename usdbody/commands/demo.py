@@ -36,19 +36,24 @@ def _sample_dir(arg):
 
 
 def run(args) -> int:
+    from ..atomic import output_folder_run
+    from .report import output_folder
+
+    samples = _sample_dir(args.samples)
+    with output_folder_run(args.out):  # a failed demo leaves no partial (or empty) folder
+        return _run(args, samples, output_folder(args.out))
+
+
+def _run(args, samples, out) -> int:
     import contextlib
     import io
-    import sys
     import time
     from pathlib import Path
 
     from ..cli import main
-    from ..errors import ComputationError
+    from ..errors import ComputationError, InputError
     from ..usdio.model import read_model
-    from .report import output_folder
 
-    samples = _sample_dir(args.samples)
-    out = output_folder(args.out)
     t0 = time.perf_counter()
     log = io.StringIO()
     steps = []
@@ -60,8 +65,11 @@ def run(args) -> int:
             rc = main(argv)
         log.write(f"$ usdbody {' '.join(argv)}\n{buf.getvalue()}\n")
         if rc != 0:
-            sys.stderr.write(buf.getvalue())
-            raise ComputationError(f"demo step failed (exit {rc}): usdbody {' '.join(argv)}")
+            said = [ln for ln in buf.getvalue().splitlines() if ln.startswith("usdbody ")]
+            why = said[-1] if said else f"exit {rc}"
+            # The step's own exit code: 2 when the input is at fault, 1 for other failures.
+            raise (InputError if rc == 2 else ComputationError)(
+                f"step failed: usdbody {' '.join(argv)}: {why}")
         steps.append((label, argv))
         return buf.getvalue()
 

@@ -56,9 +56,12 @@ def run(args) -> int:
     from ..report import group_skipped, write_model_report
     from ..usdio.model import read_model
 
+    from ..atomic import output_folder_run
+
     model, _, _ = read_model(args.model)  # before creating DIR: a bad MODEL leaves nothing behind
-    out = output_folder(args.out)
-    result = write_model_report(model, out, Path(args.model).name, plots=not args.no_plots)
+    with output_folder_run(args.out):  # a failure part way removes what this run added
+        out = output_folder(args.out)
+        result = write_model_report(model, out, Path(args.model).name, plots=not args.no_plots)
     print(f"{out}: report of {args.model} ({len(model.body_names_)} bodies, "
           f"{model.regression_.n_responses} components)")
     for name in result["files"]:

@@ -14,7 +14,7 @@ from pxr import Sdf, Usd, UsdGeom
 from ..atomic import atomic_path
 from ..atomic import check_output_path as _check_output_path
 from ..atomic import refuse_overwriting_inputs
-from ..errors import OutputError, ParameterError, UsdFormatError
+from ..errors import ParameterError, UsdFormatError, WriteFailed
 
 USD_SUFFIXES = (".usda", ".usdc", ".usd")
 TIME_CODES_PER_SECOND = 24.0
@@ -89,7 +89,7 @@ def save_layer(layer: Sdf.Layer, path) -> Path:
     """Export a layer to ``path`` atomically; the format follows the suffix.
 
     ParameterError, before anything is written, when any float value in the layer is NaN or
-    infinite (a number too large for float32 becomes infinite); OutputError when USD cannot write
+    infinite (a number too large for float32 becomes infinite); WriteFailed when USD cannot write
     the file (a full disk, for example), with no temp file left behind.
     """
     path = check_output_path(path)
@@ -103,9 +103,11 @@ def save_layer(layer: Sdf.Layer, path) -> Path:
             with quiet_usd() as said:
                 ok = layer.Export(tmp)
         except Exception as exc:  # pxr raises Tf.ErrorException, e.g. on a full disk
-            raise OutputError(f"{path}: USD could not write the file ({_usd_reason(exc, said())})") from None
+            raise WriteFailed(f"{path}: USD could not write the file ({_usd_reason(exc, said())}); is the disk "
+                              f"full? Nothing was written") from None
         if not ok:
-            raise OutputError(f"{path}: USD could not write the file ({_usd_reason(None, said())})")
+            raise WriteFailed(f"{path}: USD could not write the file ({_usd_reason(None, said())}); nothing was "
+                              f"written")
     return path
 
 
