@@ -470,3 +470,96 @@ def test_16_truncated_obj_and_bad_ply_header(case, capfd):
                                   "0 0\n1 0\n0 1\n3 0 1 2\n")
     err = refused(["measure", "bad.ply", "--template", "template.usda"], capfd, case, 2, "bad.ply")
     assert "KeyError" not in err, err
+
+
+# --- 12. a full disk ----------------------------------------------------------------
+
+_FULL_DISK = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # writes past the limit fail with EFBIG, as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+from usdbody.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _subprocess_cli(code, argv, cwd):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", code, *map(str, argv)], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.mark.parametrize("argv", [
+    ["rig", EXAMPLES, "--body", "female_000", "--template", "template.usda", "--out", "x.usdc"],
+    ["rig", EXAMPLES, "--body", "female_000", "--template", "template.usda", "--out", "x.usda"],
+    ["report", "model.usdc", "--out", "rep"],
+    ["report", "model.usdc", "--out", "rep", "--no-plots"],
+])
+def test_12_a_full_disk_fails_cleanly(work, argv):
+    before = snapshot(work)
+    r = _subprocess_cli(_FULL_DISK, argv, work)
+    assert r.returncode == 1, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "cannot be written" in r.stderr or "could not write" in r.stderr, r.stderr
+    assert snapshot(work) == before
+    assert not (work / "rep").exists()
+
+
+# --- 15. SIGTERM and the demo ---------------------------------------------------------
+
+_TERM_AT_RENAME = """
+import os, signal, sys
+real = os.replace
+def replace(src, dst):  # SIGTERM arrives once the temp file is complete, before it is renamed
+    os.kill(os.getpid(), signal.SIGTERM)
+    return real(src, dst)
+os.replace = replace
+from usdbody.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("out", ["x.usdc", "x.usda"])
+def test_15_sigterm_leaves_no_temp_file(work, out):
+    before = snapshot(work)
+    r = _subprocess_cli(_TERM_AT_RENAME, ["rig", EXAMPLES, "--body", "female_000", "--template", "template.usda",
+                                          "--out", out], work)
+    assert r.returncode == 143, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "SIGTERM" in r.stderr, r.stderr
+    assert snapshot(work) == before
+
+
+def test_15_sigterm_at_any_moment_leaves_the_output_whole_or_absent(work, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    d = tmp_path / "term"
+    d.mkdir()
+    shutil.copy(work / "template.usda", d / "template.usda")
+    for delay in (0.3, 0.9, 1.5):
+        p = subprocess.Popen([sys.executable, "-m", "usdbody.cli", "rig", str(EXAMPLES), "--body", "female_000",
+                              "--template", "template.usda", "--out", "x.usdc"], cwd=d,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=300)
+        names = sorted(f.name for f in d.iterdir())
+        assert p.returncode in (0, 143, -signal.SIGTERM), err  # -15: killed before main() set its handler
+        assert names in (["template.usda"], ["template.usda", "x.usdc"]), names
+        if "x.usdc" in names:
+            assert skel_io.read_template(d / "x.usdc").n_vertices == 13380
+            (d / "x.usdc").unlink()
+
+
+def test_15_failed_demo_leaves_no_folder_and_keeps_the_exit_code(tmp_path, capfd):
+    samples = tmp_path / "samples"
+    samples.mkdir()
+    (samples / "template.usda").write_text("#usda 1.0\n")  # no SkelRoot: fit fails with exit 2
+    shutil.copy(EXAMPLES, samples / "examples_female.usdc")
+    os.chdir(tmp_path)
+    err = refused(["demo", "--samples", samples, "--out", "demo_out"], capfd, tmp_path, 2, "fit", "template.usda")
+    assert not (tmp_path / "demo_out").exists(), err
