@@ -104,6 +104,14 @@ def main(argv=None) -> int:
     except UsdBodyError as exc:
         print(f"usdbody {args.command}: failed: {exc}", file=sys.stderr)
         return 1
+    except RuntimeError as exc:  # pxr.Tf.ErrorException: a corrupt USD file read lazily, deep in a reader
+        from .usdio.stage import usd_error
+
+        err = usd_error(exc)
+        if err is None:
+            raise
+        print(f"usdbody {args.command}: error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"usdbody {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -91,6 +92,10 @@ def read_obj(path: str | Path, n_body: int = N_BODY_VERTICES, body_group: str = 
     if len(points) < n_body:
         raise SourceError(f"{path}: {len(points)} vertices, expected at least {n_body} (the {body_group!r} group)")
     uv_table = floats(vt_lines, 2, "texture coordinate") if vt_lines else np.zeros((0, 2))
+    bad_uv = ~(np.abs(uv_table) <= np.finfo(np.float32).max).all(axis=1)  # UVs are stored as float32
+    if bad_uv.any():
+        raise SourceError(f"{path} line {vt_lines[int(np.argmax(bad_uv))] + 1}: texture coordinate is not a "
+                          f"finite float32 number")
 
     # A face belongs to the group named by the nearest preceding "g" line.
     g_names = [lines[i][2:].strip() for i in g_lines]
@@ -149,7 +154,7 @@ def read_target(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     try:
         raw = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_bytes()
         text = raw.decode("ascii")
-    except (OSError, EOFError, gzip.BadGzipFile, UnicodeDecodeError) as e:
+    except (OSError, EOFError, gzip.BadGzipFile, zlib.error, UnicodeDecodeError) as e:
         raise SourceError(f"{path}: cannot be read as a target file ({e})") from None
     if "#" in text:
         text = "\n".join(ln for ln in text.split("\n") if not ln.lstrip().startswith("#"))
@@ -178,9 +183,11 @@ def read_target(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 raise SourceError(f"{path} line {i + 1}: expected 'index dx dy dz', found {ln.strip()!r}")
         table = np.array(text.split(), dtype=np.float64).reshape(-1, 4)  # well formed, with blank lines
     idx = table[:, 0]
-    if np.any(idx != np.round(idx)) or np.any(idx < 0):
-        i = int(np.argmax((idx != np.round(idx)) | (idx < 0)))
-        raise SourceError(f"{path} line {i + 1}: vertex index {idx[i]!r} is not a non-negative integer")
+    bad = (idx != np.round(idx)) | (idx < 0) | (idx >= MAX_VERTEX_INDEX)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise SourceError(f"{path} line {i + 1}: vertex index {idx[i]!r} is not an integer in "
+                          f"0..{MAX_VERTEX_INDEX - 1:,}")
     return idx.astype(np.int32), table[:, 1:].copy()
 
 

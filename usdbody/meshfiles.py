@@ -91,7 +91,8 @@ def read_mesh_points(path, template, scale: float = 1.0, up: str = "y") -> np.nd
     if not np.isfinite(verts).all():
         bad = int(np.argmax(~np.isfinite(verts).all(axis=1)))
         raise InputError(f"{path}: vertex {bad} has a non-finite coordinate {verts[bad].tolist()}")
-    pts = check_finite32(verts * float(scale), f"{path}: vertex coordinates (times the scale {scale:g})")
+    with np.errstate(over="ignore"):  # an overflow is reported by check_finite32, not as a numpy warning
+        pts = check_finite32(verts * float(scale), f"{path}: vertex coordinates (times the scale {scale:g})")
     if up.lower() == "z":
         pts = np.stack([pts[:, 0], pts[:, 2], -pts[:, 1]], axis=1)
     elif up.lower() != "y":

@@ -572,9 +572,10 @@ def parse_bvh(text: str, where: str = "BVH", scale: float = 0.01, up: str = "y")
         raise InputError(f"{where}: repeated joint names {dup[:5]}")
 
     n = len(names)
-    offsets = check_finite32(np.array(offsets) * scale, f"{where}: OFFSET values times the BVH scale {scale:g}")
-    check_finite32(values[:, [i for i, c in enumerate(c for ch in channels for c in ch) if c.endswith("position")]]
-                   * scale, f"{where}: position channels times the BVH scale {scale:g}")
+    with np.errstate(over="ignore"):  # check_finite32 reports an overflow in words
+        offsets = check_finite32(np.array(offsets) * scale, f"{where}: OFFSET values times the BVH scale {scale:g}")
+        check_finite32(values[:, [i for i, c in enumerate(c for ch in channels for c in ch) if c.endswith("position")]]
+                       * scale, f"{where}: position channels times the BVH scale {scale:g}")
     local = np.zeros((n_frames, n, 4, 4))
     rest_local = np.zeros((n, 4, 4))
     col = 0

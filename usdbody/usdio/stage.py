@@ -166,6 +166,16 @@ def _usd_reason(exc, printed: str = "") -> str:
     return "unknown error"
 
 
+def usd_error(exc: BaseException) -> UsdFormatError | None:
+    """The UsdFormatError for an error USD raised while reading (a corrupt .usdc value is unpacked only
+    when it is first read, so this can surface anywhere), or None when ``exc`` is not USD's."""
+    from pxr import Tf
+
+    if not isinstance(exc, Tf.ErrorException):
+        return None
+    return UsdFormatError(f"USD could not read the data: {_usd_reason(exc)}")
+
+
 def _text_encoding_problem(path: Path) -> str | None:
     """Where a .usda's bytes stop being UTF-8 (USD's text format is UTF-8), or None."""
     try:
