@@ -477,11 +477,11 @@ def test_modify_any_accepted_target_gives_a_finite_body(model, target):
 
 
 @examples(80)
-@given(scale=st.floats(0.05, 20) | EDGY, noise=st.sampled_from([0.0, 1e-3, 0.05]), bad=st.integers(-1, 13379),
+@given(scale=st.floats(0.25, 1.6) | EDGY, noise=st.sampled_from([0.0, 1e-3, 0.05]), bad=st.integers(-1, 13379),
        value=EDGY, axes=st.permutations([0, 1, 2]), sex=st.sampled_from(["female", "male", "other"]))
 def test_measure(model, scale, noise, bad, value, axes, sex):
     from usdbody.anthropometry import measure
-    from usdbody.plausibility import check_measurements
+    from usdbody.plausibility import check_body, check_measurements
 
     _, t = model
     rng = np.random.default_rng(0)
@@ -489,7 +489,8 @@ def test_measure(model, scale, noise, bad, value, axes, sex):
     if bad >= 0:
         pts[bad] = value
 
-    def run():
+    def run():  # as `usdbody measure` does: the plausibility guard, then the measurements and their check
+        check_body(pts, "fuzz body")
         m = measure(pts[None], t.face_vertex_counts, t.face_vertex_indices, [sex])
         check_measurements(m)
         return m

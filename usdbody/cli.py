@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -69,6 +70,43 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+@contextlib.contextmanager
+def _quiet_cpp_stderr():
+    """Keep what C++ code (USD's TF_WARN, its memory-mapping notes) writes to file descriptor 2 off the
+    terminal, while Python's sys.stderr (usdbody's own one-line messages) still reaches it.
+
+    USDBODY_USD_DIAGNOSTICS=1 turns this off, to see USD's raw diagnostics when debugging.
+    """
+    if os.environ.get("USDBODY_USD_DIAGNOSTICS") == "1":
+        yield
+        return
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    old_stderr = sys.stderr
+    try:
+        uses_fd2 = sys.stderr is not None and sys.stderr.fileno() == 2
+    except (AttributeError, OSError, ValueError):
+        uses_fd2 = False  # captured (pytest, demo's redirect): it does not write to fd 2 at all
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        if uses_fd2:
+            sys.stderr.flush()
+            sys.stderr = open(os.dup(saved), "w", buffering=1, encoding=old_stderr.encoding,
+                              errors=old_stderr.errors)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+        if uses_fd2:
+            sys.stderr.close()
+            sys.stderr = old_stderr
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"usdbody: warning: {message}", file=sys.stderr)
 
@@ -96,7 +134,7 @@ def main(argv=None) -> int:
     on_main = threading.current_thread() is threading.main_thread()
     old_term = signal.signal(signal.SIGTERM, _on_sigterm) if on_main else None
     try:
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1), _quiet_cpp_stderr():
             return int(args._run(args) or 0)
     except InputError as exc:
         print(f"usdbody {args.command}: error: {exc}", file=sys.stderr)

@@ -156,12 +156,16 @@ class RegressionFit:
         return "\n".join(lines)
 
 
+MAX_MAGNITUDE = 1e100  # inputs beyond this overflow float64 in the normal equations
+
+
 def _as_2d(a, name: str) -> np.ndarray:
     """a as a finite (n, k) float64 array ((n,) becomes (n, 1)), or ParameterError."""
     a = np.asarray(a, dtype=np.float64)
     a = a[:, None] if a.ndim == 1 else a
-    if a.ndim != 2 or not np.all(np.isfinite(a)):
-        raise ParameterError(f"regression {name} must be a finite (n,) or (n, k) array, got shape {a.shape}")
+    if a.ndim != 2 or not np.all(np.abs(a) <= MAX_MAGNITUDE):  # squares and cross products must stay finite
+        raise ParameterError(f"regression {name} must be a finite (n,) or (n, k) array of values within "
+                             f"+-{MAX_MAGNITUDE:g}, got shape {a.shape}")
     return a
 
 
@@ -180,7 +184,7 @@ def _weights(weights, n: int) -> np.ndarray:
     if weights is None:
         return np.ones(n)
     w = np.asarray(weights, dtype=np.float64)
-    if w.shape != (n,) or not np.all(np.isfinite(w)) or not w.sum() > 0:
+    if w.shape != (n,) or not np.all(np.abs(w) <= MAX_MAGNITUDE) or not w.sum() > 0:
         raise ParameterError(
             f"regression weights must be a finite ({n},) array with a positive sum, got shape {w.shape}"
         )

@@ -448,13 +448,19 @@ def _usd_validators(stage) -> list:
                   # These need package or material context that body assets do not have.
                   if not str(v.GetMetadata().name).startswith(("usdUtilsValidators:Usdz", "usdUtilsValidators:RootPackage"))]
     out = []
-    for e in UsdValidation.ValidationContext(validators).Validate(stage):
+    with stage_io.quiet_usd():  # USD's validators may print C++ diagnostics of their own
+        errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    for e in errors:
         if e.HasNoError():
             continue
         sites = [str(s.GetPrim().GetPath()) if s.IsPrim() else (str(s.GetProperty().GetPath()) if s.IsProperty() else "/")
                  for s in e.GetSites()] or ["/"]
         sev = ERROR if e.GetType() == UsdValidation.ValidationErrorType.Error else WARNING
-        out.append(Finding(str(e.GetValidator().GetMetadata().name), sev, sites[0], e.GetMessage()))
+        try:
+            message = e.GetMessage()
+        except UnicodeDecodeError:  # USD quotes the file's bytes, which need not be UTF-8
+            message = "(USD's message quotes bytes that are not UTF-8 text)"
+        out.append(Finding(str(e.GetValidator().GetMetadata().name), sev, sites[0], message))
     return out
 
 
