@@ -310,7 +310,7 @@ def test_usda_text_corruption(tiny_usd, tmp_path_factory, capfd, data):
     assert "Warning" not in capfd.readouterr().err
 
 
-@examples(200)
+@examples(80)  # few: USD takes seconds on some corrupt crate headers (it sizes arrays from them)
 @given(data=st.data())
 def test_usdc_byte_corruption(tiny_usd, tmp_path_factory, capfd, data):
     raw = data.draw(mutated_bytes(tiny_usd[".usdc"], 2))
