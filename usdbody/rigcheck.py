@@ -15,6 +15,7 @@ SINGULAR_DET = 1e-12  # |det| of a bind transform's 3x3 part; joint frames are r
 WEIGHT_SUM_TOLERANCE = 1e-3  # UsdSkel does not normalise weights; float32 storage is good to ~1e-7
 REST_BIND_TOLERANCE = 1e-3  # metres (and rotation entries): rest pose composed down the hierarchy vs bind
 MIN_BODY_SIZE = 1e-3  # metres: a body whose extent is smaller along any axis is degenerate
+MAX_COORDINATE = 1e5  # metres: farther from its origin, a point is corrupt data, not part of a body
 
 
 def _first(mask) -> int:
@@ -22,7 +23,8 @@ def _first(mask) -> int:
 
 
 def check_points(points: np.ndarray, where: str) -> None:
-    """points : (n, 3). Finite, and spanning at least MIN_BODY_SIZE along every axis."""
+    """points : (n, 3). Finite, within MAX_COORDINATE of the origin, and spanning at least MIN_BODY_SIZE
+    along every axis."""
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or not len(p):
         raise UsdFormatError(f"{where}: points have shape {p.shape}, expected (n_vertices, 3)")
@@ -30,6 +32,11 @@ def check_points(points: np.ndarray, where: str) -> None:
     if bad.any():
         i = _first(bad)
         raise UsdFormatError(f"{where}: point {i} is {p[i].tolist()}; expected finite coordinates")
+    far = np.abs(p).max(axis=1) > MAX_COORDINATE
+    if far.any():
+        i = _first(far)
+        raise UsdFormatError(f"{where}: point {i} is {p[i].tolist()}, {np.abs(p[i]).max():.3g} m from the origin; "
+                             f"expected a body within {MAX_COORDINATE:g} m")
     span = p.max(axis=0) - p.min(axis=0)
     if (span < MIN_BODY_SIZE).any():
         raise UsdFormatError(f"{where}: the body is degenerate (its points span {np.round(span, 6).tolist()} m "

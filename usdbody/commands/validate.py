@@ -7,8 +7,9 @@ HELP = "check a USD file with USD's validators and the project's UsdSkel rules"
 DESCRIPTION = """Check a USD file: pxr.UsdValidation's validators, then the project's rules (joint
 paths and transform counts, invertible bind transforms consistent with the rest pose, influence
 indices in range, weights finite/non-negative/summing to 1, unique joint leaf names, finite
-points, extents that bound the points, blend-shape offsets, no opinion outside a variant that
-overrides the variant's, defaultPrim/upAxis/metersPerUnit; `--rules` lists them all). Variant
+points, extents that bound the points, blend-shape offsets, face indices in range, invertible
+geomBindTransforms, non-degenerate skinned bodies, no opinion outside a variant that overrides the
+variant's, defaultPrim/upAxis/a positive metersPerUnit; `--rules` lists them all). Variant
 sets on the defaultPrim are checked variant by variant. Exit 0 when clean, 1 on errors (and on
 warnings with --strict).
 

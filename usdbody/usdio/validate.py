@@ -313,6 +313,26 @@ def face_indices(stage):
     return out
 
 
+@rule("A skinned Mesh's points span at least 1 mm along every axis and lie within 1e5 m of the origin "
+      "(a body, not a point, line, plane or corrupt data).")
+def skinned_body_extent(stage):
+    from ..rigcheck import MAX_COORDINATE, MIN_BODY_SIZE
+
+    out = []
+    for prim, _ in _skinned_meshes(stage):
+        pts = _values(UsdGeom.Mesh(prim).GetPointsAttr())
+        if pts is None or pts.ndim != 2 or not len(pts) or not np.isfinite(pts).all():
+            continue  # finite_points reports non-finite values
+        span = pts.max(axis=0) - pts.min(axis=0)
+        if (span < MIN_BODY_SIZE).any():
+            out.append(_f("skinned_body_extent", prim.GetPath(), f"points span {np.round(span, 6).tolist()} along "
+                                                                 f"x, y, z: a degenerate body"))
+        elif np.abs(pts).max() > MAX_COORDINATE:
+            out.append(_f("skinned_body_extent", prim.GetPath(), f"a point lies {np.abs(pts).max():.3g} units from "
+                                                                 f"the origin"))
+    return out
+
+
 @rule("Mesh points and BlendShape offsets are finite.")
 def finite_points(stage):
     out = []
