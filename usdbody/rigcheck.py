@@ -12,7 +12,7 @@ import numpy as np
 from .errors import UsdFormatError
 
 SINGULAR_DET = 1e-12  # |det| of a bind transform's 3x3 part; joint frames are rotations (det 1)
-WEIGHT_SUM_TOLERANCE = 1e-3  # UsdSkel does not normalise weights; float32 storage is good to ~1e-7
+WEIGHT_SUM_TOLERANCE = 1e-5  # as validate: UsdSkel does not normalise weights; float32 sums are good to ~1e-7
 REST_BIND_TOLERANCE = 1e-3  # metres (and rotation entries): rest pose composed down the hierarchy vs bind
 MIN_BODY_SIZE = 1e-3  # metres: a body whose extent is smaller along any axis is degenerate
 MAX_COORDINATE = 1e5  # metres: farther from its origin, a point is corrupt data, not part of a body

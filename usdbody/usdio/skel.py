@@ -209,8 +209,11 @@ def _read_regressor(skel_prim: Usd.Prim) -> JointRegressor | None:
     if not (a and b and a.HasAuthoredValue() and b.HasAuthoredValue()):
         return None
     k = int(a.GetCustomDataByKey("elementSize") or 1)
-    return JointRegressor(np.array(a.Get(), dtype=np.int32).reshape(-1, k),
-                          np.array(b.Get(), dtype=np.float64).reshape(-1, k))
+    idx, w = np.array(a.Get(), dtype=np.int32), np.array(b.Get(), dtype=np.float64)
+    if k < 1 or idx.size != w.size or idx.size % k:
+        raise UsdFormatError(f"{skel_prim.GetStage().GetRootLayer().identifier}:{skel_prim.GetPath()}: the joint regressor has {idx.size} indices and {w.size} "
+                             f"weights, not rows of elementSize {k}")
+    return JointRegressor(idx.reshape(-1, k), w.reshape(-1, k))
 
 
 def _unplain(value):
