@@ -13,20 +13,22 @@ bound (weights 0). The SkelRoot's and the mesh's extents (per variant) become bo
 over the whole clip. The input asset is not changed. When the asset's SkelRoot has variant sets,
 --variant-set must name the one holding the body shapes.
 
-Shipped motions: sample_assets/motions/tpose.usda (the rig's MPFB2 T-pose, one frame) and
-sample_assets/motions/walk_procedural.usda (a procedural walk loop, not motion capture).
+Shipped motions, by sample name (`usdbody samples` prints their paths): tpose (the rig's MPFB2
+T-pose, one frame) and walk (a procedural walk loop, not motion capture).
 
 examples:
-  usdbody animate person.usda --animation sample_assets/motions/walk_procedural.usda --out person_walk.usda
+  usdbody animate person.usda --animation walk --out person_walk.usda
   usdbody animate person.usda --animation clip.bvh --bvh-scale 0.01 \\
-      --reference-pose sample_assets/makehuman/poses/game_engine_fk/t-pose.json --out person_clip.usda"""
+      --reference-pose "$(usdbody samples makehuman)/poses/game_engine_fk/t-pose.json" --out person_clip.usda"""
 
 
 def add_arguments(p):
     from ..limits import positive_float
+    from ..samples import input_path
 
-    p.add_argument("asset", metavar="ASSET", help="rigged or variant asset (.usda/.usdc/.usd)")
-    p.add_argument("--animation", required=True, metavar="SRC", help="USD file with a SkelAnimation, or a .bvh file")
+    p.add_argument("asset", metavar="ASSET", type=input_path, help="rigged or variant asset (.usda/.usdc/.usd)")
+    p.add_argument("--animation", required=True, metavar="SRC", type=input_path,
+                   help="USD file with a SkelAnimation, a .bvh file, or a sample motion: walk, tpose")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc (a new file)")
     p.add_argument("--name", metavar="NAME", help="SkelAnimation prim name (default: from SRC's file name)")
     p.add_argument("--prim", metavar="PATH", help="the asset's SkelRoot, when it has several")
