@@ -153,8 +153,8 @@ def test_03_mesh_scale_must_be_finite_and_positive(work, capfd, scale):
              "--out", "x.usda"], capfd, work, 2, "--mesh-scale")
     refused(["measure", "anna.obj", "--template", "template.usda", "--mesh-scale", scale], capfd, work, 2,
             "--mesh-scale")
-    refused(["import-meshes", "anna.obj", "--template", "template.usda", "--scale", scale, "--out", "x.usdc"], capfd,
-            work, 2, "--scale")
+    refused(["import-meshes", "anna.obj", "--template", "template.usda", "--sex", "female", "--scale", scale,
+             "--out", "x.usdc"], capfd, work, 2, "--scale")
 
 
 # --- 4. numbers too large for float32 -------------------------------------------
@@ -162,15 +162,15 @@ def test_03_mesh_scale_must_be_finite_and_positive(work, capfd, scale):
 
 def test_04_numbers_beyond_float32_are_refused(case, capfd):
     os.chdir(case)
-    refused(["import-meshes", "anna.obj", "--template", "template.usda", "--scale", "1e300", "--out", "x.usdc"],
-            capfd, case, 2)
+    refused(["import-meshes", "anna.obj", "--template", "template.usda", "--sex", "female", "--scale", "1e300",
+             "--out", "x.usdc"], capfd, case, 2)
     lines = (case / "anna.obj").read_text().splitlines(keepends=True)
     i = next(k for k, ln in enumerate(lines) if ln.startswith("v "))
     lines[i] = "v 1e300 1e300 1e300\n"
     (case / "huge.obj").write_text("".join(lines))
     refused(["rig", "huge.obj", "--template", "template.usda", "--sex", "female", "--out", "x.usda"], capfd, case, 2, "huge.obj")
-    refused(["import-meshes", "huge.obj", "--template", "template.usda", "--out", "x.usdc"], capfd, case, 2,
-            "huge.obj")
+    refused(["import-meshes", "huge.obj", "--template", "template.usda", "--sex", "female", "--out", "x.usdc"], capfd,
+            case, 2, "huge.obj")
     refused(["animate", "shapes.usda", "--animation", WALK, "--root-scale", "1e308", "--out", "x.usda"], capfd,
             case, 2, "--root-scale")
 
@@ -451,7 +451,7 @@ def test_16_composition_errors_are_named(work, tmp_path, capfd, text, needle):
                 ["export-variant", "bad.usda", "--variant", "heavy", "--out", "x.usda"],
                 ["report", "bad.usda", "--out", "rep"],
                 ["fit", "--template", "bad.usda", "--examples", EXAMPLES, "--out", "x.usdc"],
-                ["import-meshes", work / "anna.obj", "--template", "bad.usda", "--out", "x.usdc"]]
+                ["import-meshes", work / "anna.obj", "--template", "bad.usda", "--sex", "female", "--out", "x.usdc"]]
     for argv in commands:
         err = refused(argv, capfd, tmp_path, 2, "bad.usda", "does not compose")
         assert needle in err.lower() or needle in err, err

@@ -117,8 +117,11 @@ def fresh(tmp_path_factory, name: str):
 def expect_usdbody_error(fn, *args, allowed=UsdBodyError, **kwargs):
     """Call ``fn``: its result, or None when it raised ``allowed``. Any other exception fails the test, and
     so does a RuntimeWarning (numpy overflow, invalid value), which the CLI would print as noise."""
+    from usdbody.calibration import CalibrationWarning
+
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
+        warnings.simplefilter("ignore", CalibrationWarning)  # negative weights: warned on purpose
         try:
             return fn(*args, **kwargs)
         except allowed:
@@ -485,7 +488,8 @@ def test_measure(model, scale, noise, bad, value, axes, sex):
 
     _, t = model
     rng = np.random.default_rng(0)
-    pts = (t.points * scale + rng.normal(scale=noise, size=t.points.shape))[:, list(axes)]
+    with np.errstate(all="ignore"):  # the test's own arithmetic on edge values; the command's is checked below
+        pts = (t.points * scale + rng.normal(scale=noise, size=t.points.shape))[:, list(axes)]
     if bad >= 0:
         pts[bad] = value
 

@@ -306,7 +306,7 @@ def build_cases(base: Path, valid: dict, seed: int = 12) -> list:
                                                         EXAMPLES])
     add("output protection", "modify --out the model's template", ["modify", M, base / "anna.usda", "--variant",
                                                                    "a:fat_percent=30", "--out", T])
-    add("output protection", "import-meshes --out a mesh", ["import-meshes", "anna.obj", "--template", T, "--out",
+    add("output protection", "import-meshes --out a mesh", ["import-meshes", "anna.obj", "--template", T, "--sex", "female", "--out",
                                                             "anna.obj"], {"anna.obj": valid["anna.obj"]})
 
     # USD files corrupted byte by byte, each given to several commands.
@@ -356,7 +356,7 @@ def build_cases(base: Path, valid: dict, seed: int = 12) -> list:
     mesh_cmds = {
         "measure": lambda f: ["measure", f, "--template", T, "--sex", "female"],
         "rig": lambda f: ["rig", f, "--template", T, "--sex", "female", "--out", "out.usda"],
-        "import-meshes": lambda f: ["import-meshes", f, "--template", T, "--out", "out.usdc"],
+        "import-meshes": lambda f: ["import-meshes", f, "--template", T, "--sex", "female", "--out", "out.usdc"],
     }
     obj_lines = valid["anna.obj"].decode().splitlines(keepends=True)
     first_v = next(i for i, ln in enumerate(obj_lines) if ln.startswith("v "))
@@ -435,7 +435,8 @@ def build_cases(base: Path, valid: dict, seed: int = 12) -> list:
          "measure --mesh-scale"),
         (lambda v: ["modify", M, base / "anna.obj", "--sex", "female", "--variant", "a:fat_percent=30",
                     "--mesh-scale", v, "--out", "o.usda"], "modify --mesh-scale"),
-        (lambda v: ["import-meshes", base / "anna.obj", "--template", T, "--scale", v, "--out", "o.usdc"],
+        (lambda v: ["import-meshes", base / "anna.obj", "--template", T, "--sex", "female", "--scale", v,
+                    "--out", "o.usdc"],
          "import-meshes --scale"),
         (lambda v: ["animate", base / "shapes.usda", "--animation", base / "walk.bvh", "--bvh-scale", v,
                     "--out", "o.usda"], "animate --bvh-scale"),
