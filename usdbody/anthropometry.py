@@ -567,7 +567,8 @@ def _girth_planes(points, lm: GirthLandmark):
         normals = np.broadcast_to(UP, a.shape).copy()
     else:
         normals = points[:, lm.normal_to].mean(axis=1) - points[:, lm.normal_from].mean(axis=1)
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):  # coinciding vertices: _measure_girth says so
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     levels = np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
         s = points[:, lm.seed].mean(axis=1)  # (B, 3)
