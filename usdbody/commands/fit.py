@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 NAME = "fit"
-HELP = "fit the body-shape model (PCA + calibrated weighted regression) on example bodies"
+HELP = "fit the body-shape model (PCA + calibrated weighted regression, person-dependent terms) on example bodies"
 DESCRIPTION = """Fit the paper's modifier model on a correspondence set: measure every body, decompose
 it into a body vector (joint translation and scale through the skinning, plus displacements), fit
 a PCA per component group, calibrate the sample weights (Deville-Sarndal) and regress every PCA
 coefficient on the parameters by weighted least squares.
+
+The model that `modify` uses (--method): `person` (the default) lets stature alone move the
+joints, and lets the slopes depend on the person through parameter x identity interactions whose
+rank is chosen by 10-fold cross-validation on the examples (rank 0, no interactions, when they do
+not pay). `linear` is the paper's model, every coefficient linear in every parameter. The summary
+prints the cross-validated error of both; on held-back MakeHuman twins the person model changes
+one person with about 0.43-0.50 of the unchanged error against 0.60-0.77 for the paper's (README).
 
 --calibrate reweights the sample first (the paper's section 4). Alone it uses the paper's constraint
 'stature_cm~fat_percent=0' (stature and fat % uncorrelated in the weighted sample); it also takes
@@ -37,6 +44,14 @@ def add_arguments(p):
                    help="keep calibration weights in [LO, HI] (bounded variant, e.g. 0.1 10)")
     p.add_argument("--variance", type=float, default=0.99, help="PCA explained variance per group (default 0.99)")
     p.add_argument("--max-components", type=int, default=25, help="PCA components per group cap (default 25)")
+    p.add_argument("--method", choices=("person", "linear"), default="person",
+                   help="person (default): joints follow stature alone, slopes follow the person (parameter x "
+                        "identity terms, rank by cross-validation); linear: the paper's model")
+    p.add_argument("--joint-params", nargs="+", metavar="NAME",
+                   help="person model: the parameters that move the joints (default: stature_cm)")
+    p.add_argument("--ranks", nargs="+", type=int, metavar="K", default=None,
+                   help="identity ranks to cross-validate (default 0 1 2 3 4 6 8; 0 = no interactions)")
+    p.add_argument("--folds", type=int, default=10, metavar="K", help="cross-validation folds (default 10)")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
@@ -68,8 +83,10 @@ def run(args) -> int:
         raise ParameterError("--bounds needs --calibrate")
     model = BodyShapeModel(parameters=tuple(args.params or DEFAULT_PARAMETERS), variance=args.variance,
                            max_components=args.max_components, calibration=cal,
-                           calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune)
-    with Steps(8, "fit", enabled=True if args.progress else None) as steps:
+                           calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune,
+                           method=args.method, joint_params=args.joint_params, folds=args.folds,
+                           **({"ranks": tuple(args.ranks)} if args.ranks else {}))
+    with Steps(9, "fit", enabled=True if args.progress else None) as steps:
         steps.say("reading")
         template = skel_io.read_template(args.template)
         bodies = examples_io.read_examples(args.examples, template)
@@ -125,7 +142,18 @@ def summary_record(model, n, out, seconds) -> dict:
                        "min_residual_dof": MIN_RESIDUAL_DOF, "r2_median": float(np.median(r.r2)),
                        "significant_f": int(np.sum(r.f_p_value < 0.05))},
         "warnings": list(getattr(model, "fit_notes_", [])),
+        "model": _model_record(model),
     }
+
+
+def _model_record(model) -> dict:
+    """Which model modify uses and the cross-validation behind it."""
+    sel = model.selection_
+    return {"method": model.method_, "joint_params": list(model.joint_params_),
+            "identity_rank": model.person_.k if model.person_ is not None else None,
+            "cross_validation": None if sel is None else {
+                "folds": sel.folds, "linear_rms_mm": 1000 * sel.paper_rms_m,
+                "person": [{"rank": int(k), "rms_mm": 1000 * float(e)} for k, e in zip(sel.ranks, sel.rms_m)]}}
 
 
 def _slope_unit(response, regressor):
@@ -160,4 +188,28 @@ def summary(model, n, out, seconds) -> str:
     dof = n - len(model.parameters_) - 1
     lines.append(f"  regression: {plural(len(r2), 'coefficient')}, {plural(dof, 'residual degree')} of freedom, "
                  f"R^2 median {np.median(r2):.3f}, {int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
+    lines.extend(selection_lines(model))
     return "\n".join(lines)
+
+
+def selection_lines(model) -> list:
+    """The cross-validation table and which model is kept."""
+    sel = model.selection_
+    if sel is None:
+        return ["  model: linear (the paper's; an asset from before cross-validation)"]
+    lines = [f"  {sel.folds}-fold cross-validated RMS vertex error of a held-out body given its identity:",
+             f"    {'linear (paper)':<36} {1000 * sel.paper_rms_m:7.3f} mm"
+             + ("  <- kept" if model.method_ == "linear" else "")]
+    joints = ", ".join(model.joint_params_)
+    for k, e in zip(sel.ranks, sel.rms_m):
+        label = f"person, rank {k}" + (" (no interactions)" if k == 0 else "")
+        mark = "  <- kept" if model.person_ is not None and k == model.person_.k else ""
+        lines.append(f"    {label:<36} {1000 * e:7.3f} mm  {100 * (e / sel.paper_rms_m - 1):+5.1f} %{mark}")
+    if model.person_ is not None:
+        lines.append(f"  model: person (joints follow {joints}; identity rank {model.person_.k}, chosen by "
+                     f"cross-validation)")
+        lines.append("    the errors above are for predicting other people; the person model is the default "
+                     "because it changes one person better (README, Limits of the method)")
+    else:
+        lines.append("  model: linear (the paper's b' = E(x_trg) + (b - E(x_src)), --method linear)")
+    return lines
