@@ -49,12 +49,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    import json
-    import sys
 
-    import numpy as np
 
-    from ..errors import InputError, ParameterError
+    from ..errors import ParameterError
     from ..usdio import examples as examples_io
     from .modify import load_model_and_template
 
@@ -70,11 +67,23 @@ def run(args) -> int:
     if args.pairs:
         a, b = (examples_io.read_examples(p, template) for p in args.pairs)
         pairs = _match(a, b, args.pairs)
-    out = None
-    if args.out:
-        from .report import output_folder  # the report command's folder rules
+    if not args.out:
+        return _evaluate(args, model, template, examples, pairs, None)
+    from ..atomic import output_folder_run
+    from .report import output_folder  # the report command's folder rules
 
-        out = output_folder(args.out)
+    with output_folder_run(args.out):  # a failed run leaves no folder or file behind
+        return _evaluate(args, model, template, examples, pairs, output_folder(args.out))
+
+
+def _evaluate(args, model, template, examples, pairs, out) -> int:
+    import json
+    import sys
+
+    import numpy as np
+
+    from ..errors import InputError
+
     result = {"model": str(args.model), "method": model.method_,
               "identity_rank": model.person_.k if model.person_ is not None else 0}
     maps = []

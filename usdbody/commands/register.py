@@ -105,7 +105,6 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..atomic import refuse_overwriting_inputs
     from ..errors import InputError, ParameterError, UsdBodyError
     from ..jsonout import print_json
     from ..registration import RegistrationSettings
@@ -115,10 +114,10 @@ def run(args) -> int:
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio.scans import read_scan
-    from ..usdio.stage import check_output_path
+    from ..usdio.stage import check_output_path, protect_inputs
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, args.examples, args.model, args.landmarks, *args.scans)
+    protect_inputs(out, args.template, args.examples, args.model, args.landmarks, *args.scans)
     if args.jobs < 1:
         raise ParameterError(f"--jobs {args.jobs}: expected at least 1")
     if args.components < 1:
