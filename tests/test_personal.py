@@ -183,6 +183,13 @@ def test_bad_settings_and_evaluate_usage_are_refused(data, tmp_path, capsys):
     assert main(["evaluate", str(model_path)]) == 2
     assert "needs --examples" in capsys.readouterr().err
     assert main(["evaluate", str(model_path), "--examples", str(examples), "--folds", "1"]) == 2
+    # Refused after --out was created: the folder goes again, as report's does.
+    few = tmp_path / "few.usdc"
+    examples_io.write_examples(template, BodySet(sub.names[:4], sub.sexes[:4], sub.points[:4]), few)
+    capsys.readouterr()
+    assert main(["evaluate", str(model_path), "--examples", str(few), "--out", str(tmp_path / "ev")]) == 2
+    assert "too few" in capsys.readouterr().err
+    assert not (tmp_path / "ev").exists()
 
 
 def test_holding_that_cannot_converge_keeps_the_closest_iterate(data, monkeypatch):
