@@ -63,25 +63,31 @@ def _extent(stage, path):
     return np.array(UsdGeom.Boundable(stage.GetPrimAtPath(path)).GetExtentAttr().Get(), dtype=np.float64)
 
 
-def _check_extents(out, variants, times, root="/Tiny", mesh="/Tiny/Body", variant_set="bodyShape"):
-    """UsdSkel's skinned points at ``times`` lie inside the composed SkelRoot and Mesh extents of every
-    variant; returns, per variant, how far the points leave the input's rest extent (> 0: they do)."""
+def _check_extents(out, variants, times, root="/Tiny", mesh="/Tiny/Body", variant_set="bodyShape", inside=False):
+    """Per variant: the Mesh's extent is its rest points' box; the SkelRoot's has UsdSkel's own extent
+    at every time code, recomputed here, and their union as its default. inside: UsdSkel's skinned
+    points at ``times`` also lie inside the sample (UsdSkel's bound is approximate, so only for
+    human motions). Returns, per variant, how far the points leave the rest extent (> 0: they do)."""
     left_rest = {}
     for v in variants:
         stage = _stage_with(out, v, variant_set)
-        box, mesh_box = _extent(stage, root), _extent(stage, mesh)
-        assert np.array_equal(box, mesh_box)  # no transforms between skeleton, mesh and SkelRoot here
+        mesh_box = _extent(stage, mesh)
         rest = np.array(UsdGeom.Mesh(stage.GetPrimAtPath(mesh)).GetPointsAttr().Get())
-        assert (rest >= box[0]).all() and (rest <= box[1]).all()  # the extent still bounds the mesh's points
-        worst, lo, hi = -np.inf, np.full(3, np.inf), np.full(3, -np.inf)
+        np.testing.assert_array_equal(mesh_box, np.stack([rest.min(0), rest.max(0)]))
+        boundable = UsdGeom.Boundable(stage.GetPrimAtPath(root))
+        attr = boundable.GetExtentAttr()
+        assert set(times) <= set(attr.GetTimeSamples())
+        worst = -np.inf
         for t in times:
+            box = np.array(attr.Get(Usd.TimeCode(t)), dtype=np.float64)
+            np.testing.assert_array_equal(box, np.array(boundable.ComputeExtentFromPlugins(boundable, Usd.TimeCode(t))))
             p = usd_skinned_points(stage, mesh, Usd.TimeCode(t))
-            assert (p >= box[0]).all() and (p <= box[1]).all(), (v, t, box, p.min(0), p.max(0))
+            if inside:
+                tol = 1e-5 / UsdGeom.GetStageMetersPerUnit(stage)
+                assert (p >= box[0] - tol).all() and (p <= box[1] + tol).all(), (v, t, box, p.min(0), p.max(0))
             worst = max(worst, float(max((rest.min(0) - p).max(), (p - rest.max(0)).max())))
-            lo, hi = np.minimum(lo, p.min(0)), np.maximum(hi, p.max(0))
-        # Not looser than needed: a face of the box is the rest's or an animated frame's (plus 0.1 mm).
-        near = np.minimum(np.abs(box[0] - np.minimum(lo, rest.min(0))), np.abs(box[1] - np.maximum(hi, rest.max(0))))
-        assert near.max() < 2e-4 / UsdGeom.GetStageMetersPerUnit(stage), (v, near)
+        every = np.array([attr.Get(Usd.TimeCode(t)) for t in attr.GetTimeSamples()], dtype=np.float64)
+        np.testing.assert_array_equal(_extent(stage, root), np.stack([every[:, 0].min(0), every[:, 1].max(0)]))
         left_rest[v] = worst
     return left_rest
 
@@ -261,7 +267,7 @@ def test_walk_on_makehuman_variants(tmp_path, human_template):
         assert np.abs(lift.min(axis=1)).max() < 1e-6  # each variant keeps a foot on its own ground (float32 file)
     assert validate_file(out) == []
     left_rest = _check_extents(out, ("original", "tall"), (0.0, 5.0, 9.0, 14.0, 20.0, 27.0), root="/Template",
-                               mesh="/Template/Body")
+                               mesh="/Template/Body", inside=True)
     assert min(left_rest.values()) > 0.3, left_rest  # the walk travels well past the rest-pose box
 
 

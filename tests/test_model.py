@@ -46,10 +46,11 @@ def test_model_asset_round_trips_bit_for_bit(female_model, female_model_path, sa
 def test_schema_is_applied_in_a_fresh_process(female_model_path):
     code = ("import usdbody, sys\nfrom pxr import Usd\n"
             f"s = Usd.Stage.Open({str(female_model_path)!r})\n"
-            "p = s.GetDefaultPrim()\n"
-            "print(p.IsA('BodyShapeModel'), p.GetTypeName(), len(p.GetAttribute('usdBody:parameterNames').Get()))\n")
+            "p = s.GetDefaultPrim().GetChild('Model')\n"
+            "print(s.GetDefaultPrim().GetTypeName(), p.IsA('BodyShapeModel'), p.GetTypeName(),"
+            " len(p.GetAttribute('usdBody:parameterNames').Get()))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["True", "BodyShapeModel", "3"]
+    assert out == ["Xform", "True", "BodyShapeModel", "3"]
 
 
 def test_regression_statistics_match_statsmodels(sample_template, female_set):

@@ -9,8 +9,9 @@ bound. SRC is a USD file with a SkelAnimation (joints matched to the asset's by 
 file. Each bodyShape variant gets the motion retargeted to its own skeleton: joint rotations turn
 as the source's do in the world frame, bone lengths stay the variant's, and root motion (travel,
 pelvis bob) is scaled by the variant's hip height over the source's. The asset's blend shapes stay
-bound (weights 0). The SkelRoot's and the mesh's extents (per variant) become bounds of the body
-over the whole clip. The input asset is not changed. When the asset's SkelRoot has variant sets,
+bound (weights 0). The SkelRoot's extent (per variant) gets UsdSkel's bound of each frame as a time
+sample and the union over the clip as its default; the mesh's extent stays that of its rest points,
+as UsdGeom defines it. The input asset is not changed. When the asset's SkelRoot has variant sets,
 --variant-set must name the one holding the body shapes.
 
 Shipped motions: sample_assets/motions/tpose.usda (the rig's MPFB2 T-pose, one frame) and
@@ -108,4 +109,12 @@ def run(args) -> int:
     print(f"  variants: {len(result.variants) if result.variants != [''] else 'none'}; root-motion scale: {scales}")
     print(f"  UsdSkel vs numpy skinning, max over variants and checked frames: {result.parity:.1e} m; "
           f"{time.perf_counter() - t0:.2f} s")
+    from ..usdio.motion_io import BOUNDS_TOLERANCE
+
+    if result.bounds_excess > BOUNDS_TOLERANCE:
+        import sys
+
+        print(f"usdbody animate: warning: the skinned body leaves UsdSkel's SkelRoot extent by up to "
+              f"{result.bounds_excess * 1000:.1f} mm at some frame; UsdSkel pads the posed joints by a "
+              f"rest-pose distance, which this motion exceeds", file=sys.stderr)
     return 0

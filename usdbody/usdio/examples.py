@@ -23,6 +23,7 @@ from pxr import Kind, Sdf, Usd, UsdGeom, Vt
 from ..errors import TopologyError, UsdFormatError, ParameterError
 from ..types import SEXES, BodySet, Template
 from . import stage as stage_io
+from .skel import SUBDIVISION_SCHEME
 
 ROOT = "Examples"
 TOPOLOGY = "_Topology"
@@ -65,7 +66,7 @@ def author_examples(stage: Usd.Stage, template: Template, bodies: BodySet, joint
     mesh = UsdGeom.Mesh(topo)
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateSubdivisionSchemeAttr(SUBDIVISION_SCHEME)
     root.GetPrim().CreateAttribute("usdbody:nVertices", Sdf.ValueTypeNames.Int, custom=True,
                                    variability=Sdf.VariabilityUniform).Set(template.n_vertices)
     if bodies.reference_joints is not None:

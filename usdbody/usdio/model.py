@@ -2,14 +2,19 @@
 
 Prim tree::
 
-    /Model                  BodyShapeModel (defaultPrim): usdBody:template, templateChecksum, sex,
+    /BodyModel              Xform (defaultPrim, kind assembly): what asset validators expect of a
+                            default prim (Xformable), grouping the model and its preview
+        /Model              BodyShapeModel: usdBody:template, templateChecksum, sex,
                             parameter names/units/ranges; customData usdbody (fit settings)
-        /Data               Scope: usdBody:data:<key> arrays (PCA means/bases/variances,
+            /Data           Scope: usdBody:data:<key> arrays (PCA means/bases/variances,
                             regression coefficients and statistics, calibration, measurements,
                             landmarks, body names); shapes in each attribute's customData
-    /Preview                SkelRoot referencing the template, with BlendShapes on its mesh:
+        /Preview            SkelRoot referencing the template, with BlendShapes on its mesh:
                             displacement mean, displacement PCA bases, rest-shape change per
-                            unit of each parameter (weights 0 in /Preview/Skeleton/Sliders)
+                            unit of each parameter (weights 0 in Preview/Skeleton/Sliders)
+
+Files written before this layout have ``/Model`` (BodyShapeModel) as the defaultPrim and
+``/Preview`` beside it; :func:`read_model` reads both.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import os
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdSkel, Vt
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import UsdFormatError
 from ..model import BodyShapeModel
@@ -27,6 +32,7 @@ from . import skel as skel_io
 from . import stage as stage_io
 from ._plugin import require_schema
 
+ROOT = "BodyModel"
 MODEL = "Model"
 DATA = "Data"
 PREVIEW = "Preview"
@@ -85,8 +91,10 @@ def build_model_layer(model: BodyShapeModel, template: Template, template_path, 
     require_schema()
     layer = Sdf.Layer.CreateAnonymous(".usda")
     stage = stage_io.new_stage(layer=layer)
-    prim = stage.DefinePrim(f"/{MODEL}", "BodyShapeModel")
-    stage.SetDefaultPrim(prim)
+    top = UsdGeom.Xform.Define(stage, f"/{ROOT}").GetPrim()
+    Usd.ModelAPI(top).SetKind(Kind.Tokens.assembly)
+    stage.SetDefaultPrim(top)
+    prim = stage.DefinePrim(top.GetPath().AppendChild(MODEL), "BodyShapeModel")
     rel = _relative(template_path, out_path)
     prim.GetAttribute("usdBody:template").Set(Sdf.AssetPath(rel))
     prim.GetAttribute("usdBody:templateChecksum").Set(model.template_checksum_)
@@ -100,18 +108,40 @@ def build_model_layer(model: BodyShapeModel, template: Template, template_path, 
     for key, value in sorted(model.to_arrays().items()):
         _author_value(data, key, value)
     if preview_shapes:
-        _author_preview(stage, model, template, rel)
+        preview = top.GetPath().AppendChild(PREVIEW)
+        _author_preview(stage, model, template, preview)
     del stage
     if preview_shapes:
         # Added at the Sdf level with no stage open: the relative path resolves against the
         # output file's folder, which an in-memory stage cannot know.
-        layer.GetPrimAtPath(Sdf.Path(f"/{PREVIEW}")).referenceList.Prepend(Sdf.Reference(rel, Sdf.Path(f"/{template.name}")))
+        layer.GetPrimAtPath(preview).referenceList.Prepend(Sdf.Reference(rel, Sdf.Path(f"/{template.name}")))
+        _author_preview_extent(layer, preview, template_path, template.name)
     return layer
 
 
-def _author_preview(stage, model: BodyShapeModel, template: Template, template_rel: str) -> None:
+def _author_preview_extent(layer: Sdf.Layer, preview: Sdf.Path, template_path, template_name: str) -> None:
+    """The Preview SkelRoot's extent: UsdSkel's extent of the referenced template's SkelRoot.
+
+    Computed on the template file itself, because the model layer is not saved yet and its
+    relative reference cannot resolve; the Preview adds only blend shapes at weight 0, which
+    UsdSkel's extent does not see.
+    """
+    tstage = stage_io.open_stage(template_path)
+    troot = tstage.GetPrimAtPath(f"/{template_name}")
+    if not troot:
+        return
+    boundable = UsdGeom.Boundable(troot)
+    ext = boundable.ComputeExtentFromPlugins(boundable, Usd.TimeCode.Default())
+    if ext is None or not len(ext):
+        return
+    spec = layer.GetPrimAtPath(preview)
+    attr = Sdf.AttributeSpec(spec, UsdGeom.Tokens.extent, Sdf.ValueTypeNames.Float3Array)
+    attr.default = ext
+
+
+def _author_preview(stage, model: BodyShapeModel, template: Template, path: Sdf.Path) -> None:
     """A SkelRoot referencing the template, with the model's displacement shapes as BlendShapes."""
-    root = UsdSkel.Root.Define(stage, f"/{PREVIEW}")
+    root = UsdSkel.Root.Define(stage, path)
     mesh_path = root.GetPath().AppendChild(skel_io.MESH_NAME)
     shapes = {}
     pca = model.pca_
@@ -130,8 +160,9 @@ def _author_preview(stage, model: BodyShapeModel, template: Template, template_r
         shapes[f"per_unit_{p}"] = offsets
     names = sorted(shapes)
     targets = []
+    container = UsdGeom.Scope.Define(stage, mesh_path.AppendChild(skel_io.BLEND_SHAPES)).GetPath()
     for name in names:
-        bs = UsdSkel.BlendShape.Define(stage, mesh_path.AppendChild("BlendShapes").AppendChild(name))
+        bs = UsdSkel.BlendShape.Define(stage, container.AppendChild(name))
         bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(shapes[name], dtype=np.float32)))
         targets.append(bs.GetPath())
     mesh = stage.OverridePrim(mesh_path)
@@ -152,13 +183,29 @@ def write_model(model: BodyShapeModel, template: Template, template_path, out_pa
     return stage_io.save_layer(build_model_layer(model, template, template_path, out_path, preview_shapes), out_path)
 
 
+def find_model_prim(stage: Usd.Stage):
+    """The BodyShapeModel prim: under the defaultPrim (current layout) or the defaultPrim itself
+    (files written before the layout had an Xform root); None when there is none."""
+    top = stage.GetDefaultPrim()
+    if not top:
+        return None
+    if top.IsA("BodyShapeModel"):
+        return top
+    child = top.GetChild(MODEL)
+    if child and child.IsA("BodyShapeModel"):
+        return child
+    found = [c for c in top.GetChildren() if c.IsA("BodyShapeModel")]
+    return found[0] if len(found) == 1 else None
+
+
 def read_model(path) -> tuple:
     """-> (BodyShapeModel, template path (resolved, may not exist), template checksum)."""
     require_schema()
     stage = stage_io.open_stage(path)
-    prim = stage.GetDefaultPrim()
-    if not prim or not prim.IsA("BodyShapeModel"):
-        raise UsdFormatError(f"{path}: defaultPrim is not a BodyShapeModel (expected a model from `usdbody fit`)")
+    prim = find_model_prim(stage)
+    if prim is None:
+        raise UsdFormatError(f"{path}: no BodyShapeModel at the defaultPrim or under it "
+                             f"(expected a model from `usdbody fit`)")
     data = stage.GetPrimAtPath(prim.GetPath().AppendChild(DATA))
     if not data:
         raise UsdFormatError(f"{path}: {prim.GetPath()} has no {DATA} child")

@@ -19,18 +19,15 @@ list the mesh's blend shapes at weight 0, so the parameter blend shapes stay bou
 (the asset's joint-less ``Sliders`` animation is kept but no longer bound). An asset without
 variants gets everything in one place.
 
-Extents. A skinned body leaves its rest-pose bounds as it moves, so the bounds are authored where
-the shape's other opinions are (inside each variant, or on the prims of a plain asset): the
-SkelRoot's and the Mesh's ``extent`` become the union of the rest shape (the mesh's ``points``,
-which a Mesh's extent must hold) and the body skinned by usdbody's numpy skinning at every time
-sample of the clip, padded by :data:`EXTENT_PAD` metres for float32 storage and UsdSkel's float
-arithmetic (on the sample walk, UsdSkel's points at quarter frames stay inside the box too, but
-between samples that is not guaranteed). One static box rather than time-sampled extents: the
-mesh's ``points`` are not time-sampled (UsdSkel deforms them at render time), ``UsdGeom.BBoxCache``
-stops at the SkelRoot and uses its extent for the whole subtree, and a box per sample would not
-bound the poses UsdSkel interpolates between samples (rotations are slerped, so a limb's points
-travel on arcs, not between the boxes' corners), while a box for the whole clip frames and culls
-every frame in usdview and Hydra.
+Extents. A skinned body leaves its rest-pose bounds as it moves. Every extent is the one UsdGeom
+and UsdSkel define, so asset validators that recompute them agree: the Mesh's ``extent`` bounds its
+``points`` as authored (the rest shape; UsdSkel deforms them at render time), and the SkelRoot's
+``extent`` gets a time sample at every time code of the clip with UsdSkel's own bound for that
+pose (``ComputeExtentFromPlugins``: the posed joints padded by how far the skinned points reach
+from them). Its default value is the union over the clip, one box that frames every frame for
+readers that ask for no time. Both are authored where the shape's other opinions are (inside each
+variant, or on the prims of a plain asset). Before writing, the body skinned by usdbody's numpy
+skinning at every sample is checked to lie inside that sample's box.
 
 Root motion (the joint translations a motion adds to its rest offsets: forward travel, pelvis bob)
 is scaled per variant by the ratio of hip heights (see :func:`usdbody.motion.retarget`), so a
@@ -58,7 +55,7 @@ from . import stage as stage_io
 from .bodies import DEFAULT_VARIANT_SET, read_variant, variant_names
 
 JOINT_CHANNELS = ("translations", "rotations", "scales")
-EXTENT_PAD = 1e-4  # metres added on every side of an animated extent
+BOUNDS_TOLERANCE = 1e-5  # metres: float32 points and extents
 
 
 def same_file(a, b) -> bool:
@@ -179,7 +176,8 @@ class AnimateResult:
     root_scales: list = field(default_factory=list)
     local: list = field(default_factory=list)
     parity: float = float("nan")  # max |UsdSkel - numpy| skinning over variants and checked frames, metres
-    extents: list = field(default_factory=list)  # per variant (2, 3) min/max authored on the SkelRoot, stage units
+    extents: list = field(default_factory=list)  # per variant (2, 3) SkelRoot extent over the clip, stage units
+    bounds_excess: float = 0.0  # metres the skinned body leaves UsdSkel's per-sample SkelRoot extent (0: inside)
 
 
 def animation_name(stem: str) -> str:
@@ -323,11 +321,7 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
     blend_shapes = _blend_shape_names(root)
     mesh_path = skel_io._skinned_mesh(root, where).GetPrim().GetPath()
     mesh_prim = src.GetPrimAtPath(mesh_path)
-    spaces = (_space_map(skel_prim, root), _space_map(skel_prim, mesh_prim))
-    rest_spaces = (_space_map(mesh_prim, root), None)
-    pad = EXTENT_PAD / UsdGeom.GetStageMetersPerUnit(src)
-    boxes = [skinned_bounds(body, local, k, spaces, rest_spaces, pad) for body, local in zip(bodies, result.local)]
-    result.extents = [b[0] for b in boxes]
+    spaces = (_space_map(skel_prim, root),)
 
     layer, made_absolute = _copy_layer(src.GetRootLayer())
     stage = Usd.Stage.Open(layer)
@@ -347,19 +341,23 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
         vset = root_copy.GetVariantSets().GetVariantSet(variant_set)
         spec = layer.GetPrimAtPath(root.GetPath())
         authored = dict(spec.variantSelections).get(variant_set) if spec else None
-        for v, frames, box in zip(variants, channels, boxes):
+        boxes = []
+        for v, frames in zip(variants, channels):
             vset.SetVariantSelection(v)
             with vset.GetVariantEditContext():
                 _author_channels(UsdSkel.Animation(stage.GetPrimAtPath(anim_path)), frames, times)
-                _author_extents(stage, root.GetPath(), mesh_path, box)
+                boxes.append(_author_extents(stage, root.GetPath(), mesh_path, times))
         if authored:
             vset.SetVariantSelection(authored)
         else:
             vset.ClearVariantSelection()
     else:
         _author_channels(anim, channels[0], times)
-        _author_extents(stage, root.GetPath(), mesh_path, boxes[0])
-    _check_extents(stage, root.GetPath(), mesh_path, variant_set, variants, boxes, where)
+        boxes = [_author_extents(stage, root.GetPath(), mesh_path, times)]
+    result.extents = [np.array(b[1]) for b in boxes]
+    _check_extents(stage, root.GetPath(), mesh_path, variant_set, variants, boxes, times, where)
+    result.bounds_excess = UsdGeom.GetStageMetersPerUnit(src) * max(
+        bounds_excess(body, local, k, spaces, box[0]) for body, local, box in zip(bodies, result.local, boxes))
     stage.SetStartTimeCode(float(times[0]))
     stage.SetEndTimeCode(float(times[-1]))
     if check_frames > 0:
@@ -414,36 +412,54 @@ def skinned_bounds(body, local: np.ndarray, k: np.ndarray, spaces=(None,), rest_
     return [np.stack([lo[i] - pad, hi[i] + pad]) for i in range(len(spaces))]
 
 
-def _extent_value(box: np.ndarray) -> Vt.Vec3fArray:
-    """float32 extent that still contains the float64 ``box`` (rounded outwards)."""
-    lo, hi = box.astype(np.float32), box.astype(np.float32)
-    lo = np.where(lo[0] > box[0], np.nextafter(lo[0], np.float32(-np.inf)), lo[0])
-    hi = np.where(hi[1] < box[1], np.nextafter(hi[1], np.float32(np.inf)), hi[1])
-    return Vt.Vec3fArray.FromNumpy(np.stack([lo, hi]).astype(np.float32))
+def _author_extents(stage: Usd.Stage, root_path, mesh_path, times) -> tuple:
+    """The Mesh's extent (its points) and the SkelRoot's (UsdSkel's, per time code), at the current
+    edit target. Returns ((T, 2, 3) SkelRoot samples, (2, 3) SkelRoot default, (2, 3) Mesh)."""
+    mesh = UsdGeom.Boundable(stage.GetPrimAtPath(mesh_path))
+    mesh_ext = mesh.ComputeExtentFromPlugins(mesh, Usd.TimeCode.Default())
+    mesh.CreateExtentAttr().Set(mesh_ext)
+    root = stage.GetPrimAtPath(root_path)
+    union = skel_io.author_skel_root_extent(root, times)
+    attr = UsdGeom.Boundable(root).GetExtentAttr()
+    samples = np.array([attr.Get(Usd.TimeCode(float(t))) for t in times], dtype=np.float64)
+    return samples, np.array(union, dtype=np.float64), np.array(mesh_ext, dtype=np.float64)
 
 
-def _author_extents(stage: Usd.Stage, root_path, mesh_path, boxes) -> None:
-    """The SkelRoot's and the Mesh's extent, at the current edit target."""
-    UsdGeom.Boundable(stage.GetPrimAtPath(root_path)).CreateExtentAttr().Set(_extent_value(boxes[0]))
-    UsdGeom.Boundable(stage.GetPrimAtPath(mesh_path)).CreateExtentAttr().Set(_extent_value(boxes[1]))
-
-
-def _check_extents(stage: Usd.Stage, root_path, mesh_path, variant_set: str, variants, boxes, where: str) -> None:
+def _check_extents(stage: Usd.Stage, root_path, mesh_path, variant_set: str, variants, boxes, times,
+                   where: str) -> None:
     """UsdFormatError when a composed extent is not the one authored (a stronger opinion overrides it)."""
     session = stage.GetSessionLayer()
     root = stage.GetPrimAtPath(root_path)
-    for v, box in zip(variants or [None], boxes):
+    for v, (samples, union, mesh_box) in zip(variants or [None], boxes):
         if v:
             with Usd.EditContext(stage, session):
                 root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(v)
         try:
-            for path, b in zip((root_path, mesh_path), box):
-                got = UsdGeom.Boundable(stage.GetPrimAtPath(path)).GetExtentAttr().Get()
-                if got is None or not np.array_equal(np.array(got), np.array(_extent_value(b))):
-                    raise UsdFormatError(f"{where}: {path}.extent{f' of variant {v}' if v else ''} is overridden "
-                                         f"by a stronger opinion (a sublayer?); the animated bounds cannot be set")
+            root_attr = UsdGeom.Boundable(stage.GetPrimAtPath(root_path)).GetExtentAttr()
+            got = [root_attr.Get(Usd.TimeCode(float(t))) for t in times] + [root_attr.Get()]
+            mesh_got = UsdGeom.Boundable(stage.GetPrimAtPath(mesh_path)).GetExtentAttr().Get()
+            want = list(samples) + [union]
+            if any(g is None or not np.array_equal(np.array(g), w) for g, w in zip(got, want)) \
+                    or mesh_got is None or not np.array_equal(np.array(mesh_got), mesh_box):
+                raise UsdFormatError(f"{where}: the extent of {root_path} or {mesh_path}"
+                                     f"{f' in variant {v}' if v else ''} is overridden by a stronger opinion "
+                                     f"(a sublayer?); the animated bounds cannot be set")
         finally:
             session.Clear()
+
+
+def bounds_excess(body, local, k, spaces, samples) -> float:
+    """How far (stage units, 0 when inside) numpy's skinned body leaves UsdSkel's SkelRoot extent
+    at any sample. UsdSkel's bound pads the posed joints by a distance taken from the rest pose,
+    so a pose that swings skin far from its joints can leave it.
+
+    local : (T, n_joints, 4, 4) metres ; samples : (T, 2, 3) authored SkelRoot extents.
+    """
+    worst = 0.0
+    for i in range(len(local)):
+        box = skinned_bounds(body, local[i:i + 1], k, spaces)[0]
+        worst = max(worst, float((samples[i][0] - box[0]).max()), float((box[1] - samples[i][1]).max()))
+    return worst
 
 
 def skinning_parity(stage: Usd.Stage, root_path, variant_set: str, variants, bodies, locals_, times,
@@ -505,10 +521,7 @@ def bind_motion_stage(rig, motion_local: np.ndarray, times, *, name: str, doc: s
     times = np.asarray(times, dtype=np.float64)
     _author_channels(anim, _channels(np.asarray(motion_local), np.eye(4), name), times)
     UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim_path])
-    from ..skinning import forward_kinematics
-
-    pos = forward_kinematics(np.asarray(motion_local), rig.parents)[..., 3, :3].reshape(-1, 3)
-    root.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([pos.min(0), pos.max(0)]).astype(np.float32)))
+    skel_io.author_skel_root_extent(root.GetPrim(), times)  # UsdSkel's bound of the posed joints
     stage.SetStartTimeCode(float(times[0]))
     stage.SetEndTimeCode(float(times[-1]))
     return stage

@@ -14,6 +14,8 @@ from . import stage as stage_io
 
 SKELETON_NAME = "Skeleton"
 MESH_NAME = "Body"
+BLEND_SHAPES = "BlendShapes"  # a Scope under the Mesh holding its BlendShape prims
+SUBDIVISION_SCHEME = UsdGeom.Tokens.catmullClark
 REGRESSOR_INDICES = "usdbody:jointRegressor:indices"
 REGRESSOR_WEIGHTS = "usdbody:jointRegressor:weights"
 
@@ -56,14 +58,69 @@ def author_skeleton_pose(skel: UsdSkel.Skeleton, rig: Rig) -> None:
 
 
 def author_mesh_static(mesh: UsdGeom.Mesh, template: Template) -> None:
-    """Topology and UVs, shared by every shape of the body."""
+    """Topology, UVs and the mesh's joint order, shared by every shape of the body.
+
+    The body is declared a Catmull-Clark cage (MakeHuman's base mesh is an all-quad subdivision
+    cage), so renderers derive normals from the skinned, blend-shaped surface: no authored normals
+    go stale when a variant, a blend shape or the skeleton moves the points.
+    """
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(template.face_vertex_counts))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(template.face_vertex_indices))
-    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateSubdivisionSchemeAttr(SUBDIVISION_SCHEME)
     mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
     if template.uvs is not None:
-        st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
-        st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(template.uvs, dtype=np.float32)))
+        author_st(mesh, template.uvs)
+    # skel:joints is optional in UsdSkel, but glTF converters and game-engine importers rely on it.
+    UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateJointsAttr(Vt.TokenArray(list(template.rig.joint_paths)))
+
+
+def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
+    """Face-varying ``primvars:st``, indexed when that stores fewer bytes.
+
+    uvs : (n_face_vertices, 2) float32, one per entry of faceVertexIndices.
+    """
+    uvs = np.ascontiguousarray(uvs, dtype=np.float32)
+    st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+    # np.unique sorts, so the indexed form is deterministic.
+    values, inverse = np.unique(uvs, axis=0, return_inverse=True)
+    if values.nbytes + inverse.size * 4 < uvs.nbytes:
+        st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(values)))
+        st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(inverse.reshape(-1), dtype=np.int32)))
+    else:
+        st.Set(Vt.Vec2fArray.FromNumpy(uvs))
+
+
+def author_skel_root_extent(root: Usd.Prim, times=None) -> Vt.Vec3fArray | None:
+    """The SkelRoot's extent as UsdSkel itself computes it, at the current edit target.
+
+    UsdSkel bounds a SkelRoot by its posed joints padded by how far the skinned points reach from
+    them (``UsdGeomBoundable::ComputeExtentFromPlugins``), which is what validators compare
+    against. times : time codes of an animation; each gets a sample, and the default value
+    becomes the union over them, a box for the whole clip. Call it after the mesh's extent and
+    the skeleton are authored. Returns the default value (None when UsdSkel finds no skeleton).
+    """
+    boundable = UsdGeom.Boundable(root)
+    attr = boundable.CreateExtentAttr()
+    if times is None or not len(times):
+        ext = boundable.ComputeExtentFromPlugins(boundable, Usd.TimeCode.Default())
+        if ext is None or not len(ext):
+            return None
+        attr.Set(ext)
+        return ext
+    boxes = []
+    for t in times:
+        tc = Usd.TimeCode(float(t))
+        ext = boundable.ComputeExtentFromPlugins(boundable, tc)
+        if ext is None or not len(ext):
+            raise UsdFormatError(f"{root.GetPath()}: UsdSkel computes no extent at time {float(t)}")
+        boxes.append(np.array(ext, dtype=np.float32))
+    # Set the samples after computing them all: UsdSkel's compute reads the mesh's extent, not this.
+    for t, b in zip(times, boxes):
+        attr.Set(Vt.Vec3fArray.FromNumpy(b), Usd.TimeCode(float(t)))
+    boxes = np.array(boxes)
+    union = Vt.Vec3fArray.FromNumpy(np.stack([boxes[:, 0].min(0), boxes[:, 1].max(0)]))
+    attr.Set(union)
+    return union
 
 
 def author_mesh_shape(mesh: UsdGeom.Mesh, skel_path: Sdf.Path, points: np.ndarray, joint_indices: np.ndarray,
@@ -111,7 +168,7 @@ def author_template(stage: Usd.Stage, template: Template, root_name: str | None 
     author_mesh_static(mesh, template)
     author_mesh_shape(mesh, skel.GetPath(), template.points, template.joint_indices, template.joint_weights,
                       template.geom_bind_transform)
-    root.CreateExtentAttr(_extent(template.points))
+    author_skel_root_extent(root.GetPrim())
     return root.GetPrim()
 
 

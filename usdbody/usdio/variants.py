@@ -9,7 +9,8 @@ Prim tree::
             /Sliders           SkelAnimation: blendShapes, blendShapeWeights = 0 (no joint channels)
         /Body                  Mesh: topology, UVs (shared); points, extent, joint influences,
                                geomBindTransform (per variant); skel:blendShapes -> BlendShapes/*
-            /BlendShapes/<p>   BlendShape: rest-shape change per unit of parameter p
+            /BlendShapes       Scope
+                /<p>           BlendShape: rest-shape change per unit of parameter p
 
 Everything a body shape changes is authored inside its variant, because any opinion outside a
 variant would override the variant's.
@@ -78,7 +79,6 @@ def author_shape_opinions(root: Usd.Prim, variant: ShapeVariant) -> None:
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
     ext = Vt.Vec3fArray.FromNumpy(np.stack([pts.min(0), pts.max(0)]))
     mesh.CreateExtentAttr(ext)
-    UsdGeom.Boundable(root).CreateExtentAttr(ext)
     binding = UsdSkel.BindingAPI(mesh_prim)  # applied outside the variants
     k = int(shape.joint_indices.shape[1])
     binding.CreateJointIndicesPrimvar(False, k).Set(
@@ -88,6 +88,8 @@ def author_shape_opinions(root: Usd.Prim, variant: ShapeVariant) -> None:
     from pxr import Gf
 
     binding.CreateGeomBindTransformAttr(Gf.Matrix4d(*np.asarray(shape.geom_bind_transform).ravel().tolist()))
+    # Last: UsdSkel computes it from this variant's skeleton, influences and mesh extent.
+    skel_io.author_skel_root_extent(root)
     if variant.parameter_names:
         root.CreateAttribute("usdBody:targetValues", Sdf.ValueTypeNames.DoubleArray,
                              variability=Sdf.VariabilityUniform).Set(_doubles(variant.target))
@@ -104,8 +106,9 @@ def author_blend_shapes(stage: Usd.Stage, root: Usd.Prim, blend_shapes: dict) ->
     names = sorted(blend_shapes)
     mesh_path = root.GetPath().AppendChild(skel_io.MESH_NAME)
     targets = []
+    container = UsdGeom.Scope.Define(stage, mesh_path.AppendChild(skel_io.BLEND_SHAPES)).GetPath()
     for name in names:
-        bs = UsdSkel.BlendShape.Define(stage, mesh_path.AppendChild("BlendShapes").AppendChild(name))
+        bs = UsdSkel.BlendShape.Define(stage, container.AppendChild(name))
         bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(blend_shapes[name], dtype=np.float32)))
         targets.append(bs.GetPath())
     binding = UsdSkel.BindingAPI(stage.GetPrimAtPath(mesh_path))
