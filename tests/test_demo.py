@@ -20,5 +20,5 @@ def test_demo_end_to_end(tmp_path, capsys):
     for p in out.glob("*.usd*"):
         errors = [f for f in validate_file(p) if f.severity == "error"]
         assert not errors, (p.name, [str(f) for f in errors])
-    assert len(list(out.glob("*_shapes.usda"))) == 2 and len(list(out.glob("*_walk.usda"))) == 2
+    assert len(list(out.glob("*_shapes.usdc"))) == 2 and len(list(out.glob("*_walk.usdc"))) == 2
     assert (out / "report" / "regression.csv").is_file()

@@ -18,9 +18,9 @@ Shipped motions: sample_assets/motions/tpose.usda (the rig's MPFB2 T-pose, one f
 sample_assets/motions/walk_procedural.usda (a procedural walk loop, not motion capture).
 
 examples:
-  usdbody animate person.usda --animation sample_assets/motions/walk_procedural.usda --out person_walk.usda
-  usdbody animate person.usda --animation clip.bvh --bvh-scale 0.01 \\
-      --reference-pose sample_assets/makehuman/poses/game_engine_fk/t-pose.json --out person_clip.usda"""
+  usdbody animate person.usdc --animation sample_assets/motions/walk_procedural.usda --out person_walk.usdc
+  usdbody animate person.usdc --animation clip.bvh --bvh-scale 0.01 \\
+      --reference-pose sample_assets/makehuman/poses/game_engine_fk/t-pose.json --out person_clip.usdc"""
 
 
 def add_arguments(p):

@@ -79,10 +79,10 @@ def run(args) -> int:
     walk = sorted((samples / "motions").glob("*walk*.usd*"))
     outputs = []
     for body in _typical_bodies(m, fat_lo, fat_hi):
-        rigged = out / f"{body}_rigged.usda"
+        rigged = out / f"{body}_rigged.usdc"
         step(f"rigging {body}", ["rig", examples, "--body", body, "--template", template, "--out", str(rigged)])
         stature = _measured(step, rigged)
-        shapes = out / f"{body}_shapes.usda"
+        shapes = out / f"{body}_shapes.usdc"
         step(f"modifying {body} (6 variants, --exact)", [
             "modify", str(model), str(rigged), "--exact",
             "--variant", f"fat_low:fat_percent={fat_lo:.2f}", "--variant", f"fat_high:fat_percent={fat_hi:.2f}",
@@ -93,7 +93,7 @@ def run(args) -> int:
                                                str(out / f"{body}_shapes.png")])
         entry = {"body": body, "rigged": rigged, "shapes": shapes, "preview": out / f"{body}_shapes.png"}
         if walk:
-            walked = out / f"{body}_walk.usda"
+            walked = out / f"{body}_walk.usdc"
             step(f"animating {body} with {walk[0].name}", ["animate", str(shapes), "--animation", str(walk[0]),
                                                            "--out", str(walked)])
             step(f"previewing {body} mid-walk", ["preview", str(walked), "--all-variants", "--frame", "6", "--joints",
@@ -158,7 +158,7 @@ def _write_index(out, model, outputs, targets, walk, usd_files, seconds):
         "",
         "## Two women, seven shapes each",
         "",
-        f"Each `*_shapes.usda` holds one SkelRoot with a `bodyShape` variant set: `original`, then fat % at the "
+        f"Each `*_shapes.usdc` holds one SkelRoot with a `bodyShape` variant set: `original`, then fat % at the "
         f"sample's 5th and 95th percentiles (`fat_low` {fat_lo:.1f} %, `fat_high` {fat_hi:.1f} %), a lower and a "
         f"higher hip-to-waist ratio (`hwr_low` {hwr_lo:.3f}, `hwr_high` {hwr_hi:.3f}), and stature "
         "8 cm lower and higher (`short`, `tall`). Parameters a variant does not name keep the woman's own "
@@ -183,7 +183,7 @@ def _write_index(out, model, outputs, targets, walk, usd_files, seconds):
               "- usdview: `usdview " + rel(outputs[0]["shapes"]) + "`, then pick a variant in the "
               "Variants section of the prim's Metadata tab (`bodyShape`).",
               "- Blender imports only the authored variant selection: flatten the one you want with "
-              "`usdbody export-variant " + rel(outputs[0]["shapes"]) + " --variant fat_high --out fat_high.usda` "
+              "`usdbody export-variant " + rel(outputs[0]["shapes"]) + " --variant fat_high --out fat_high.usdc` "
               "and import that (File > Import > Universal Scene Description).",
               "", "## Every USD file written", ""]
     lines += [f"- `{p.name}`" for p in usd_files]

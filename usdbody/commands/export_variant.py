@@ -11,7 +11,7 @@ Asset paths (such as usdBody:model) are written relative to the output's folder,
 export from another copy of the files is the same file.
 
 example:
-  usdbody export-variant person_variants.usda --variant fat_plus10 --out person_fat_plus10.usda"""
+  usdbody export-variant person_variants.usdc --variant fat_plus10 --out person_fat_plus10.usdc"""
 
 
 def add_arguments(p):

@@ -13,7 +13,7 @@ as MakeHuman's default human (metres, Y up), every bone of the rig as a joint (b
 Blender builds bone matrices), skin weights pruned to --max-influences and renormalised.
 
 example:
-  usdbody import-makehuman --source sample_assets/makehuman --out template.usda"""
+  usdbody import-makehuman --source sample_assets/makehuman --out template.usdc"""
 
 
 def add_arguments(p):

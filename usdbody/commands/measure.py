@@ -15,7 +15,7 @@ template order (with --template).
 
 examples:
   usdbody measure sample_assets/examples_female.usdc --body female_000
-  usdbody measure person_variants.usda --all-variants --json"""
+  usdbody measure person_variants.usdc --all-variants --json"""
 
 
 def add_arguments(p):

@@ -21,7 +21,7 @@ OBJ/PLY in template order; a body that is not rigged is rigged first.
 example:
   usdbody modify female_model.usdc sample_assets/examples_female.usdc --body female_007 \\
       --variant heavy:fat_percent=38 --variant slim:fat_percent=22 \\
-      --variant tall:stature_cm=175 --exact --out female_007_shapes.usda"""
+      --variant tall:stature_cm=175 --exact --out female_007_shapes.usdc"""
 
 
 def add_arguments(p):

@@ -18,8 +18,8 @@ the joints at that frame, or the bind pose (for a correspondence set, its refere
 dots: the set records no joint hierarchy).
 
 examples:
-  usdbody preview female_007_shapes.usda --out shapes.png
-  usdbody preview female_007_walk.usda --variant heavy --frame 12 --joints --out heavy_12.png
+  usdbody preview female_007_shapes.usdc --out shapes.png
+  usdbody preview female_007_walk.usdc --variant heavy --frame 12 --joints --out heavy_12.png
   usdbody preview sample_assets/examples_female.usdc --body female_007 --out female_007.png"""
 
 MAX_SET_BODIES = 12  # of a correspondence set, so a preview of 60 bodies stays legible

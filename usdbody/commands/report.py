@@ -22,7 +22,7 @@ extra); without it they are skipped and report.md says so. Existing files of the
 are replaced.
 
 example:
-  usdbody report female_model.usda --out female_report"""
+  usdbody report female_model.usdc --out female_report"""
 
 
 def add_arguments(p):

@@ -11,7 +11,7 @@ scale, and the skin weights carried over (the rebinding of the paper's Appendix 
 
 example:
   usdbody rig sample_assets/examples_female.usdc --body female_007 \\
-      --template sample_assets/template.usda --out female_007.usda"""
+      --template sample_assets/template.usda --out female_007.usdc"""
 
 
 def add_arguments(p):

@@ -10,7 +10,7 @@ of Seo & Magnenat-Thalmann 2003). Parameters not given take the model's calibrat
 The result is rigged like the template (joints where the body vector puts them).
 
 example:
-  usdbody synthesize female_model.usdc --set fat_percent=30 stature_cm=170 --out average.usda"""
+  usdbody synthesize female_model.usdc --set fat_percent=30 stature_cm=170 --out average.usdc"""
 
 
 def add_arguments(p):

@@ -13,7 +13,7 @@ sets on the defaultPrim are checked variant by variant. Exit 0 when clean, 1 on 
 warnings with --strict).
 
 example:
-  usdbody validate person_shapes.usda --strict"""
+  usdbody validate person_shapes.usdc --strict"""
 
 
 def add_arguments(p):
