@@ -12,14 +12,22 @@ overrides the variant's, defaultPrim/upAxis/metersPerUnit; `--rules` lists them 
 sets on the defaultPrim are checked variant by variant. Exit 0 when clean, 1 on errors (and on
 warnings with --strict).
 
-example:
-  usdbody validate person_shapes.usdc --strict"""
+--profile nvidia adds NVIDIA's asset validator (the usd-validation-nvidia package, as
+`nvidia_usd_validate --variants` runs it with its default rules); its findings are named
+nvidia:<Rule>. Install it with: pip install 'usdbody[validate]'.
+
+examples:
+  usdbody validate person_shapes.usdc --strict
+  usdbody validate person_shapes.usdc --profile nvidia"""
 
 
 def add_arguments(p):
     p.add_argument("file", nargs="?", help="USD file (.usda, .usdc, .usd)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
+    p.add_argument("--profile", choices=("usdbody", "nvidia"), default="usdbody",
+                   help="usdbody: USD's validators and the project's rules (default); nvidia: those plus "
+                        "NVIDIA's asset validator (needs the validate extra)")
 
 
 def run(args) -> int:
@@ -33,7 +41,20 @@ def run(args) -> int:
         from ..errors import InputError
 
         raise InputError("a USD file to validate is required (or --rules)")
+    profile = getattr(args, "profile", "usdbody")
+    if profile == "nvidia":
+        from ..usdio.validate_nvidia import unavailable_reason
+
+        why = unavailable_reason()
+        if why:
+            from ..errors import InputError
+
+            raise InputError(why)
     findings = validate_file(args.file)
+    if profile == "nvidia":
+        from ..usdio.validate_nvidia import validate_file_nvidia
+
+        findings = findings + validate_file_nvidia(args.file).findings
     for f in findings:
         print(f)
     errors = [f for f in findings if f.severity == "error" or args.strict]
