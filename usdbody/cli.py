@@ -29,6 +29,7 @@ COMMANDS = (
     "synthesize",
     "animate",
     "export_variant",
+    "export_gltf",
     "preview",
     "demo",
 )
