@@ -65,7 +65,11 @@ def run(args) -> int:
         steps.append((label, argv))
         return buf.getvalue()
 
-    template = str(samples / "template.usda")
+    # The bundled template is text (.usda); the demo's files reference a crate copy beside them, so
+    # every output passes validators that want large arrays in crate files, and the folder stands alone.
+    from ..usdio import skel as skel_io
+
+    template = str(skel_io.write_template(skel_io.read_template(samples / "template.usda"), out / "template.usdc"))
     examples = str(samples / "examples_female.usdc")
     model = out / "female_model.usdc"
     step("fitting the calibrated female model", ["fit", "--template", template, "--examples", examples,
@@ -151,8 +155,10 @@ def _write_index(out, model, outputs, targets, walk, usd_files, seconds):
         f"- [`{rel(model)}`]({rel(model)}): the body-shape model fitted on 60 sample women. It measures each "
         "woman, splits her into a skeleton part and a displacement part, runs a PCA per component group, "
         "reweights the sample so stature and fat % are uncorrelated (weights kept in [0.1, 10]), and regresses "
-        "every PCA coefficient on fat %, hip-to-waist ratio and stature. Its `/Preview` prim shows the "
-        "displacement bases as blend shapes in usdview or Blender.",
+        "every PCA coefficient on fat %, hip-to-waist ratio and stature. Its `/BodyModel/Preview` prim shows "
+        "the displacement bases as blend shapes in usdview or Blender.",
+        "- [`template.usdc`](template.usdc): the bundled template as a crate file; the model and the rigged "
+        "bodies are built on it, so this folder stands on its own.",
         "- [`report/report.md`](report/report.md): the model's tables and plots in the style of the paper "
         "(calibration weights, coefficients, regression statistics as CSV at full precision).",
         "",
