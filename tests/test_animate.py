@@ -119,7 +119,10 @@ def test_animate_variants_match_numpy_skinning(tiny_files, capsys):
     asset, out = tiny_files["asset"], tiny_files["dir"] / "tiny_anim.usda"
     before = asset.read_bytes()
     assert main(["animate", str(asset), "--animation", str(tiny_files["motion"]), "--out", str(out)]) == 0
-    assert "/Tiny/Skeleton/clip bound, 6 frames" in capsys.readouterr().out
+    printed = capsys.readouterr()
+    assert "/Tiny/Skeleton/clip bound, 6 frames" in printed.out
+    # The tiny rig's poses swing skin past UsdSkel's joint-based SkelRoot bound; animate says so.
+    assert "leaves UsdSkel's SkelRoot extent by up to" in printed.err
     assert asset.read_bytes() == before
     motion = read_usd_motion(tiny_files["motion"])
     roots = {}
@@ -249,11 +252,12 @@ def human_template():
     return build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")[0]
 
 
-def test_walk_on_makehuman_variants(tmp_path, human_template):
+def test_walk_on_makehuman_variants(tmp_path, human_template, capsys):
     template = human_template
     asset = _variant_asset(template, tmp_path / "person.usdc", {"tall": 1.1}, blend=False)
     out = tmp_path / "person_walk.usdc"
     assert main(["animate", str(asset), "--animation", str(WALK), "--out", str(out)]) == 0
+    assert "SkelRoot extent" not in capsys.readouterr().err  # the walk stays inside UsdSkel's bound
     motion = read_usd_motion(WALK)
     frames = (0.0, 9.0, 20.0)
     names = template.rig.joint_names
