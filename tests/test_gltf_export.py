@@ -167,3 +167,24 @@ def test_bad_input_exits_2_and_writes_nothing(walked, capsys):
     assert_cli_fails(["export-gltf", str(d / "missing.usdc"), "--out", str(out)], out, capsys, "no such file")
     assert_cli_fails(["export-gltf", str(walked["shapes"]), "--out", str(walked["shapes"])], None, capsys,
                      "must end in .glb")
+
+
+def test_blender_files_in_centimetres_export_like_metres(tmp_path):
+    """Blender's export of a variant asset, default (metres, Z up) and in centimetres (/root scaled 100):
+    the same glTF positions and morph targets (offsets go through the reader's frame, not just the units)."""
+    fixtures = SAMPLE.parent / "tests" / "fixtures" / "blender"
+    if not (fixtures / "variant_cm.usdc").is_file():
+        pytest.skip("no Blender fixtures in this checkout")
+    docs = {}
+    for name in ("variant_default", "variant_cm"):
+        out = tmp_path / f"{name}.glb"
+        assert main(["export-gltf", str(fixtures / f"{name}.usdc"), "--out", str(out)]) == 0
+        doc = pygltflib.GLTF2().load(str(out))
+        blob = doc.binary_blob()
+        prim = doc.meshes[0].primitives[0]
+        docs[name] = [_accessor(doc, blob, prim.attributes.POSITION)] + \
+            [_accessor(doc, blob, t["POSITION"]) for t in prim.targets]
+    assert len(docs["variant_cm"]) == len(docs["variant_default"]) > 1
+    for a, b in zip(docs["variant_cm"], docs["variant_default"]):
+        np.testing.assert_allclose(a, b, atol=1e-5)
+    assert np.abs(docs["variant_default"][1:]).max() > 0.05  # the morph targets are not empty

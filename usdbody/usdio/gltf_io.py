@@ -1,8 +1,9 @@
 """What a glTF export takes from a USD asset: one variant's body, its blend shapes and its bound clip.
 
-The body is read as every usdbody reader reads it (metres, Y up); blend shapes and the clip are
-read through UsdSkel on the stage composed with the chosen variant (selected in the session
-layer, so the file is never edited). The glb itself is written by :mod:`usdbody.gltf`.
+The body is read as every usdbody reader reads it (metres, Y up, skeleton space carried to the
+world by the Skeleton's and its ancestors' transforms); blend shapes and the clip are read through
+UsdSkel on the stage composed with the chosen variant (selected in the session layer, so the file is
+never edited) and carried into the same frame. The glb itself is written by :mod:`usdbody.gltf`.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ class GltfSource:
     seconds: np.ndarray | None
 
 
-def _blend_shapes(stage, mesh_prim, n: int, k: np.ndarray, where: str) -> dict:
+def _blend_shapes(stage, mesh_prim, n: int, linear: np.ndarray, where: str) -> dict:
+    """name -> (n, 3) offsets in usdbody's frame. linear : (3, 3) row-vector map of the reader's
+    points (geomBindTransform, then the Skeleton's world transform, units and up axis)."""
     binding = UsdSkel.BindingAPI(mesh_prim)
     names = binding.GetBlendShapesAttr().Get() if binding.GetBlendShapesAttr() else None
     targets = binding.GetBlendShapeTargetsRel().GetForwardedTargets() if binding.GetBlendShapeTargetsRel() else []
@@ -53,30 +56,33 @@ def _blend_shapes(stage, mesh_prim, n: int, k: np.ndarray, where: str) -> dict:
         idx = bs.GetPointIndicesAttr().Get()
         rows = np.array(idx, dtype=np.int64) if idx is not None and len(idx) else np.arange(n)
         dense[rows] = np.array(offsets, dtype=np.float64)
-        out[str(name)] = dense @ k[:3, :3]  # offsets are vectors: units and axes, no translation
+        out[str(name)] = dense @ linear  # offsets are vectors: no translation
     return out
 
 
-def _clip(stage, root, k: np.ndarray, body: Template, where: str) -> tuple:
-    """(local (T, J, 4, 4) metres, times (T,)) of the skeleton's bound animation."""
+def _clip(stage, root, skel_prim, frame: np.ndarray, body: Template, where: str) -> tuple:
+    """(local (T, J, 4, 4) metres, times (T,)) of the skeleton's bound animation, in usdbody's frame
+    (the same map the body's rig went through)."""
     cache = UsdSkel.Cache()  # fresh: a cache keeps stale data across variant switches
     cache.Populate(UsdSkel.Root(root), Usd.PrimDefaultPredicate)
-    skels = [p for p in Usd.PrimRange(root) if p.IsA(UsdSkel.Skeleton)]
-    query = cache.GetSkelQuery(UsdSkel.Skeleton(skels[0])) if len(skels) == 1 else None
+    query = cache.GetSkelQuery(UsdSkel.Skeleton(skel_prim))
     anim = query.GetAnimQuery() if query else None
     times = list(anim.GetJointTransformTimeSamples()) if anim else []
     if not times:
         raise UsdFormatError(f"{where}: {root.GetPath()} has no joint animation bound to its skeleton "
                              f"(bind one with `usdbody animate`, or leave out --animation)")
-    rest = stage_io.matrices_to_internal(np.array(query.ComputeJointLocalTransforms(Usd.TimeCode(times[0]), True),
-                                                  dtype=np.float64), k)
+    parents = body.rig.parents
+
+    def to_frame(local):
+        return stage_io.local_matrices_to_frame(np.array(local, dtype=np.float64), parents, frame)
+
+    rest = to_frame(query.ComputeJointLocalTransforms(Usd.TimeCode(times[0]), True))
     if rest.shape != body.rig.rest_transforms.shape or \
             np.abs(rest - body.rig.rest_transforms).max() > REST_TOLERANCE:
         raise UsdFormatError(f"{where}: the skeleton's rest pose as UsdSkel reads it differs from the body's "
-                             f"(transforms above the Skeleton?); --animation needs them to agree")
-    local = np.array([np.array(query.ComputeJointLocalTransforms(Usd.TimeCode(t)), dtype=np.float64)
-                      for t in times])
-    return stage_io.matrices_to_internal(local, k), np.array(times, dtype=np.float64)
+                             f"(the joints' order or rest transforms); --animation needs them to agree")
+    local = np.array([to_frame(query.ComputeJointLocalTransforms(Usd.TimeCode(t))) for t in times])
+    return local, np.array(times, dtype=np.float64)
 
 
 def read_gltf_source(path, variant: str | None = None, variant_set: str = DEFAULT_VARIANT_SET,
@@ -100,13 +106,18 @@ def read_gltf_source(path, variant: str | None = None, variant_set: str = DEFAUL
         with Usd.EditContext(stage, session):
             root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
     try:
-        k = stage_io.stage_to_metres_yup(stage)
         body = skel_io.template_from_prim(stage, root)
-        mesh = skel_io._skinned_mesh(root, where).GetPrim()
-        shapes = _blend_shapes(stage, mesh, body.n_vertices, k, where)
+        mesh = skel_io._skinned_mesh(root, where)
+        skel_prim = skel_io._skeleton_of(stage, root, mesh, where)
+        # The reader's frame: skeleton space (the Skeleton's and its ancestors' transforms, units, axis).
+        frame = stage_io.local_to_internal(stage, skel_prim, f"{where}:{skel_prim.GetPath()}")
+        gb_attr = UsdSkel.BindingAPI(mesh.GetPrim()).GetGeomBindTransformAttr()
+        gb = np.array(gb_attr.Get(stage_io.REST_TIME), dtype=np.float64) if gb_attr and gb_attr.HasAuthoredValue() \
+            else np.eye(4)
+        shapes = _blend_shapes(stage, mesh.GetPrim(), body.n_vertices, (gb @ frame)[:3, :3], where)
         local = times = seconds = None
         if animation:
-            local, times = _clip(stage, root, k, body, where)
+            local, times = _clip(stage, root, skel_prim, frame, body, where)
             seconds = times / float(stage.GetTimeCodesPerSecond())
     finally:
         session.Clear()
