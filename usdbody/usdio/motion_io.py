@@ -360,7 +360,9 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
         boxes = [_author_extents(stage, root.GetPath(), mesh_path, times)]
     result.extents = [np.array(b[1]) for b in boxes]
     _check_extents(stage, root.GetPath(), mesh_path, variant_set, variants, boxes, times, where)
-    result.bounds_excess = UsdGeom.GetStageMetersPerUnit(src) * max(
+    # Metres per unit of the SkelRoot's own space (its extent's): world scale times metersPerUnit.
+    root_scale = float(abs(np.linalg.det(stage_io.local_to_internal(src, root, where)[:3, :3])) ** (1.0 / 3.0))
+    result.bounds_excess = root_scale * max(
         bounds_excess(body, local, k, spaces, box[0]) for body, local, box in zip(bodies, result.local, boxes))
     stage.SetStartTimeCode(float(times[0]))
     stage.SetEndTimeCode(float(times[-1]))
