@@ -115,6 +115,13 @@ def read_gltf_source(path, variant: str | None = None, variant_set: str = DEFAUL
         gb = np.array(gb_attr.Get(stage_io.REST_TIME), dtype=np.float64) if gb_attr and gb_attr.HasAuthoredValue() \
             else np.eye(4)
         shapes = _blend_shapes(stage, mesh.GetPrim(), body.n_vertices, (gb @ frame)[:3, :3], where)
+        if shapes:
+            bind = np.array(UsdSkel.Skeleton(skel_prim).GetBindTransformsAttr().Get(), dtype=np.float64)
+            if np.abs(stage_io.joint_matrices_to_frame(bind, frame) - body.rig.bind_transforms).max() > REST_TOLERANCE:
+                # The reader posed the points by the rest pose; offsets authored in the bind pose would
+                # need skinning too, which is not done here.
+                raise UsdFormatError(f"{where}: {skel_prim.GetPath()} has a rest pose apart from its bind pose "
+                                     f"and the mesh has blend shapes; glTF export of that case is not supported")
         local = times = seconds = None
         if animation:
             local, times = _clip(stage, root, skel_prim, frame, body, where)
