@@ -188,3 +188,18 @@ def test_blender_files_in_centimetres_export_like_metres(tmp_path):
     for a, b in zip(docs["variant_cm"], docs["variant_default"]):
         np.testing.assert_allclose(a, b, atol=1e-5)
     assert np.abs(docs["variant_default"][1:]).max() > 0.05  # the morph targets are not empty
+
+
+def test_blend_shapes_on_a_rest_pose_apart_from_bind_are_refused(tmp_path, capsys):
+    from conftest import assert_cli_fails, make_tiny_template, rot
+    from usdbody.types import Rig, Template
+    from usdbody.usdio import variants as variants_io
+
+    t = make_tiny_template()
+    rest = t.rig.rest_transforms.copy()
+    rest[1] = rot("x", 0.4) @ rest[1]  # the file's rest pose bends a joint away from the bind pose
+    posed = Template(**{**t.__dict__, "rig": Rig(t.rig.joint_paths, t.rig.parents, t.rig.bind_transforms, rest)})
+    path = variants_io.write_variant_asset(tmp_path / "bent.usdc", posed, [variants_io.ShapeVariant("original", posed)],
+                                           blend_shapes={"bulge": np.full(t.points.shape, 0.01)})
+    out = tmp_path / "bent.glb"
+    assert_cli_fails(["export-gltf", str(path), "--out", str(out)], out, capsys, "rest pose apart from its bind pose")
