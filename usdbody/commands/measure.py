@@ -14,12 +14,14 @@ with variants (its selected variant, --variant NAME, or --all-variants), or an O
 template order (with --template).
 
 examples:
-  usdbody measure sample_assets/examples_female.usdc --body female_000
+  usdbody measure examples_female --body female_000
   usdbody measure person_variants.usdc --all-variants --json"""
 
 
 def add_arguments(p):
-    p.add_argument("file", help="USD, OBJ or PLY file")
+    from ..samples import input_path
+
+    p.add_argument("file", type=input_path, help="USD, OBJ or PLY file, or a sample name")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to measure")
@@ -28,11 +30,13 @@ def add_arguments(p):
     v.add_argument("--variant", metavar="NAME", help="measure this variant of the bodyShape variant set")
     v.add_argument("--all-variants", action="store_true", help="measure every variant")
     p.add_argument("--variant-set", default="bodyShape", metavar="NAME", help="variant set name (default bodyShape)")
-    p.add_argument("--template", metavar="T", help="template asset (needed for OBJ/PLY; checks topology)")
+    p.add_argument("--template", metavar="T", type=input_path, help="template asset (needed for OBJ/PLY; checks topology)")
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def measure_loaded(bodies):
@@ -47,8 +51,6 @@ def measure_loaded(bodies):
 
 
 def run(args) -> int:
-    import json
-
     from ..anthropometry import MEASUREMENT_FIELDS
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
@@ -66,7 +68,9 @@ def run(args) -> int:
         r["variant"] = b.variant
     if args.json:
         keys = ("name", "sex", "variant") + MEASUREMENT_FIELDS
-        print(json.dumps({"bodies": [{k: r[k] for k in keys} for r in records]}, indent=2))
+        from ..jsonout import print_json
+
+        print_json("measure", bodies=[{k: r[k] for k in keys} for r in records])
         return 0
     from ..report import format_table
 
