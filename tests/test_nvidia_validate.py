@@ -107,6 +107,16 @@ def test_validate_profile_nvidia_reports_both_rule_sets(written, tmp_path, capsy
     assert "UsdAsciiPerformanceChecker" in out  # a .usda with large arrays: the package wants crate files
     failures, _, _ = nvidia(bad)
     assert failures >= 2
+    # --json reports both rule sets in one findings list.
+    import json
+
+    assert main(["validate", str(bad), "--profile", "nvidia", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["schema"] == "usdbody.validate/1" and doc["profile"] == "nvidia" and not doc["passed"]
+    rules = {f["rule"] for f in doc["findings"]}
+    assert "extent_bounds_points" in rules and "nvidia:ExtentsChecker" in rules, rules
+    assert any(f["variant"] == "bodyShape=fuller" for f in doc["findings"] if f["rule"] == "nvidia:ExtentsChecker")
+    assert doc["errors"] == sum(f["severity"] == "error" for f in doc["findings"])
 
 
 def test_profile_without_the_package_is_a_usage_error(written, capsys, monkeypatch):
