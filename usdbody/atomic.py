@@ -7,7 +7,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import OutputError
+from .errors import OutputError, WriteFailed
 
 
 def check_output_path(path, suffixes) -> Path:
@@ -28,12 +28,28 @@ def check_output_path(path, suffixes) -> Path:
     return path
 
 
+def same_file(a, b) -> bool:
+    """True when paths ``a`` and ``b`` name one file: the same real path after ``..`` and symlinks,
+    or, when both exist, the same inode (a hard link)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def refuse_overwriting_inputs(out, *inputs) -> None:
-    """OutputError when ``out`` is one of the command's input files: a run must never change its inputs."""
-    target = Path(out).resolve()
+    """OutputError when ``out`` is one of the command's input files: a run must never change its inputs.
+
+    ``inputs`` are files (None is skipped); pass every file an input pulls in (for USD, every layer
+    it composes: ``usdbody.usdio.stage.protect_inputs`` expands them).
+    """
     for given in inputs:
-        if given and Path(given).resolve() == target:
-            raise OutputError(f"{out}: is also an input of this command; write the result to another file")
+        if given and same_file(given, out):
+            same = "" if str(given) == str(out) else f" ({os.path.realpath(given)})"
+            raise OutputError(f"{out}: is also an input of this command{same}; --out must differ from every "
+                              f"input and every layer it pulls in")
 
 
 def _file_mode() -> int:
@@ -69,10 +85,38 @@ def atomic_path(path, suffix: str | None = None):
 
 def write_bytes(path, data: bytes) -> Path:
     """Write bytes to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
+    try:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(data)
+    except OSError as exc:  # a full disk, a quota, an I/O error: the temp file is already gone
+        raise WriteFailed(f"{path}: cannot be written ({exc.strerror or exc}); nothing was written") from None
     return Path(path)
+
+
+@contextlib.contextmanager
+def output_folder_run(folder):
+    """Around a command that writes several files into ``folder``: if it fails, the files it added are
+    removed, and ``folder`` too when the run created it, so a failure leaves no partial folder.
+
+    Files it replaced stay replaced (each was written atomically, so none is half-written).
+    """
+    folder = Path(folder)
+    existed = folder.exists()
+    before = {p for p in folder.rglob("*")} if existed else set()
+    try:
+        yield folder
+    except BaseException:
+        if folder.is_dir():
+            added = sorted((p for p in folder.rglob("*") if p not in before), key=lambda p: len(p.parts),
+                           reverse=True)
+            for p in added:
+                with contextlib.suppress(OSError):
+                    p.rmdir() if p.is_dir() and not p.is_symlink() else p.unlink()
+            if not existed:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+        raise
 
 
 def write_text(path, text: str) -> Path:

@@ -33,6 +33,8 @@ SAMPLES = (
     Sample("examples_male", "examples_male.usdc", "correspondence set: 60 adult men (male_000..059)"),
     Sample("walk", "motions/walk_procedural.usda", "motion: a procedural walk loop (not motion capture)"),
     Sample("tpose", "motions/tpose.usda", "motion: the rig's MPFB2 T-pose, one frame"),
+    Sample("scan_anna", "scans/anna.ply", "raw scan: a held-back MakeHuman woman, own topology, noise, holes, "
+           "any heading (for register)"),
     Sample("makehuman", "makehuman", "MakeHuman asset folder (CC0 subset) for import-makehuman and population"),
 )
 _BY_NAME = {s.name: s for s in SAMPLES}

@@ -14,6 +14,7 @@ example:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
     from ..samples import input_path
 
     p.add_argument("body", metavar="BODY", type=input_path, help="correspondence set, USD asset, OBJ or PLY")
@@ -23,7 +24,7 @@ def add_arguments(p):
     p.add_argument("--template", required=True, metavar="T", type=input_path,
                    help="template asset (or the sample name template)")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
-    p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
+    p.add_argument("--mesh-scale", type=positive_float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
@@ -53,11 +54,11 @@ def run(args) -> int:
     from ..skinning import skin_pose
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.body, args.template)
+    protect_inputs(out, args.body, args.template)
     template = skel_io.read_template(args.template)
     bodies = load_bodies(args.body, body=args.body_name, prim=args.prim, template=template, sex=args.sex,
                          mesh_scale=args.mesh_scale, mesh_up=args.mesh_up)

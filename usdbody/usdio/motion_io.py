@@ -59,14 +59,10 @@ BOUNDS_TOLERANCE = 1e-5  # metres: float32 points and extents
 
 
 def same_file(a, b) -> bool:
-    """Whether paths ``a`` and ``b`` name one file (resolved paths, or the same inode when both exist)."""
-    a, b = Path(a), Path(b)
-    if a.resolve() == b.resolve():
-        return True
-    try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
-    except OSError:
-        return False
+    """Whether paths ``a`` and ``b`` name one file (real paths, or the same inode when both exist)."""
+    from ..atomic import same_file as _same
+
+    return _same(a, b)
 
 
 # --- reading -------------------------------------------------------------------
