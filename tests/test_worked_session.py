@@ -32,8 +32,9 @@ def test_the_session_uses_only_sample_names():
 
 
 def _check_outputs(folder: Path, validate_json: str):
-    for name in ("anna.obj", "scans.usdc", "model.usdc", "model_report/report.md", "anna.usda",
-                 "anna_shapes.usda", "anna_walk.usda", "anna_shapes.png", "anna_heavier_12.obj"):
+    for name in ("anna.obj", "scans.usdc", "model.usdc", "model_report/report.md", "anna.usdc",
+                 "anna_shapes.usdc", "anna_walk.usdc", "anna_shapes.png", "anna_heavier_12.obj",
+                 "anna_heavier_walk.glb"):
         assert (folder / name).is_file(), name
     doc = json.loads(validate_json)
     assert doc["schema"] == "usdbody.validate/1" and doc["passed"] and doc["errors"] == 0

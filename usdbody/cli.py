@@ -32,6 +32,7 @@ COMMANDS = (
     "synthesize",
     "animate",
     "export_variant",
+    "export_gltf",
     "preview",
     "export_mesh",
     "samples",

@@ -79,7 +79,11 @@ def _run(args, samples, out) -> int:
         steps.append((label, argv))
         return buf.getvalue()
 
-    template = str(samples / "template.usda")
+    # The bundled template is text (.usda); the demo's files reference a crate copy beside them, so
+    # every output passes validators that want large arrays in crate files, and the folder stands alone.
+    from ..usdio import skel as skel_io
+
+    template = str(skel_io.write_template(skel_io.read_template(samples / "template.usda"), out / "template.usdc"))
     examples = str(samples / "examples_female.usdc")
     model = out / "female_model.usdc"
     step("fitting the calibrated female model", ["fit", "--template", template, "--examples", examples,
@@ -89,11 +93,11 @@ def _run(args, samples, out) -> int:
     walk = sorted((samples / "motions").glob("*walk*.usd*"))
     outputs = []
     for role, body in zip(("short and light", "tall and heavy"), contrasting_bodies(m)):
-        rigged = out / f"{body}_rigged.usda"
+        rigged = out / f"{body}_rigged.usdc"
         step(f"rigging {body} ({role})", ["rig", examples, "--body", body, "--template", template,
                                           "--out", str(rigged)])
         own = _measured(step, rigged)
-        shapes = out / f"{body}_shapes.usda"
+        shapes = out / f"{body}_shapes.usdc"
         targets = variant_targets(m, own)
         step(f"modifying {body} (6 variants, --exact)", [
             "modify", str(model), str(rigged), "--exact",
@@ -104,7 +108,7 @@ def _run(args, samples, out) -> int:
         entry = {"body": body, "role": role, "own": own, "targets": targets, "rigged": rigged, "shapes": shapes,
                  "preview": out / f"{body}_shapes.png"}
         if walk:
-            walked = out / f"{body}_walk.usda"
+            walked = out / f"{body}_walk.usdc"
             step(f"animating {body} with {walk[0].name}", ["animate", str(shapes), "--animation", str(walk[0]),
                                                            "--out", str(walked)])
             step(f"previewing {body} mid-walk", ["preview", str(walked), "--all-variants", "--frame", "6", "--joints",
@@ -191,8 +195,10 @@ def _write_index(out, model, fitted, outputs, walk, usd_files, seconds):
         f"- [`{rel(model)}`]({rel(model)}): the body-shape model fitted on 60 sample women. It measures each "
         "woman, splits her into a skeleton part and a displacement part, runs a PCA per component group, "
         "reweights the sample so stature and fat % are uncorrelated (weights kept in [0.1, 10]), and regresses "
-        "every PCA coefficient on fat %, hip-to-waist ratio and stature. Its `/Preview` prim shows the "
-        "displacement bases as blend shapes in usdview or Blender.",
+        "every PCA coefficient on fat %, hip-to-waist ratio and stature. Its `/BodyModel/Preview` prim shows "
+        "the displacement bases as blend shapes in usdview or Blender.",
+        "- [`template.usdc`](template.usdc): the bundled template as a crate file; the model and the rigged "
+        "bodies are built on it, so this folder stands on its own.",
         "- [`report/report.md`](report/report.md): the model's tables and plots in the style of the paper "
         "(calibration weights, coefficients, regression statistics as CSV at full precision).",
         "",
@@ -202,7 +208,7 @@ def _write_index(out, model, fitted, outputs, walk, usd_files, seconds):
         "one highest in both (among those with an ordinary hip-to-waist ratio). Each keeps who she is through "
         "every change: the model moves her along the parameters and keeps her own residual.",
         "",
-        "Each `*_shapes.usda` holds one SkelRoot with a `bodyShape` variant set, in this order: `original`, then "
+        "Each `*_shapes.usdc` holds one SkelRoot with a `bodyShape` variant set, in this order: `original`, then "
         f"fat % one sample SD ({_info(fitted, 'fat_percent').std:.1f} %) lower and higher (`fat_low`, `fat_high`), "
         f"the hip-to-waist ratio one SD ({_info(fitted, 'hip_waist_ratio').std:.3f}) lower and higher (`hwr_low`, "
         f"`hwr_high`), and stature {STATURE_STEP_CM:g} cm lower and higher (`short`, `tall`). Targets stay within "
@@ -234,7 +240,7 @@ def _write_index(out, model, fitted, outputs, walk, usd_files, seconds):
               "- usdview: `usdview " + rel(outputs[0]["shapes"]) + "`, then pick a variant in the "
               "Variants section of the prim's Metadata tab (`bodyShape`).",
               "- Blender imports only the authored variant selection: flatten the one you want with "
-              "`usdbody export-variant " + rel(outputs[0]["shapes"]) + " --variant fat_high --out fat_high.usda` "
+              "`usdbody export-variant " + rel(outputs[0]["shapes"]) + " --variant fat_high --out fat_high.usdc` "
               "and import that (File > Import > Universal Scene Description).",
               "", "## Every USD file written", ""]
     lines += [f"- `{p.name}`" for p in usd_files]

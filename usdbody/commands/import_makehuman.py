@@ -16,8 +16,8 @@ Blender builds bone matrices), skin weights pruned to --max-influences and renor
 prints where it is); point it at a full MakeHuman/MPFB2 asset folder for other rigs or targets.
 
 examples:
-  usdbody import-makehuman --out template.usda
-  usdbody import-makehuman --source path/to/makehuman --rig default --out template_default.usda"""
+  usdbody import-makehuman --out template.usdc
+  usdbody import-makehuman --source path/to/makehuman --rig default --out template_default.usdc"""
 
 
 def add_arguments(p):

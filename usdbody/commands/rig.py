@@ -10,7 +10,7 @@ by the template's joint regressor (or the skinning fit) with the template's orie
 scale, and the skin weights carried over (the rebinding of the paper's Appendix A).
 
 example:
-  usdbody rig examples_female --body female_007 --template template --out female_007.usda"""
+  usdbody rig examples_female --body female_007 --template template --out female_007.usdc"""
 
 
 def add_arguments(p):

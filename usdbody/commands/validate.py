@@ -13,8 +13,13 @@ variant's, defaultPrim/upAxis/a positive metersPerUnit; `--rules` lists them all
 sets on the defaultPrim are checked variant by variant. Exit 0 when clean, 1 on errors (and on
 warnings with --strict).
 
-example:
-  usdbody validate person_shapes.usda --strict"""
+--profile nvidia adds NVIDIA's asset validator (the usd-validation-nvidia package, as
+`nvidia_usd_validate --variants` runs it with its default rules); its findings are named
+nvidia:<Rule>. Install it with: pip install 'usdbody[validate]'.
+
+examples:
+  usdbody validate person_shapes.usdc --strict
+  usdbody validate person_shapes.usdc --profile nvidia"""
 
 
 def add_arguments(p):
@@ -23,6 +28,9 @@ def add_arguments(p):
     p.add_argument("file", nargs="?", type=input_path, help="USD file (.usda, .usdc, .usd)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("--rules", action="store_true", help="list the project's rules and exit")
+    p.add_argument("--profile", choices=("usdbody", "nvidia"), default="usdbody",
+                   help="usdbody: USD's validators and the project's rules (default); nvidia: those plus "
+                        "NVIDIA's asset validator (needs the validate extra)")
     from ..jsonout import add_json_argument
 
     add_json_argument(p)
@@ -44,16 +52,29 @@ def run(args) -> int:
         from ..errors import InputError
 
         raise InputError("a USD file to validate is required (or --rules)")
+    profile = getattr(args, "profile", "usdbody")
+    if profile == "nvidia":
+        from ..usdio.validate_nvidia import unavailable_reason
+
+        why = unavailable_reason()
+        if why:
+            from ..errors import InputError
+
+            raise InputError(why)
+    findings = validate_file(args.file)
+    if profile == "nvidia":
+        from ..usdio.validate_nvidia import validate_file_nvidia
+
+        findings = findings + validate_file_nvidia(args.file).findings
     from ..report import plural
 
-    findings = validate_file(args.file)
     errors = [f for f in findings if f.severity == "error" or args.strict]
     n_err = len([f for f in findings if f.severity == "error"])
     n_warn = len(findings) - n_err
     if args.json:
         from ..jsonout import print_json
 
-        print_json("validate", file=str(args.file), strict=bool(args.strict), passed=not errors,
+        print_json("validate", file=str(args.file), profile=profile, strict=bool(args.strict), passed=not errors,
                    errors=n_err, warnings=n_warn,
                    findings=[{"rule": f.rule, "severity": f.severity, "path": f.path, "variant": f.variant,
                               "message": f.message} for f in findings])
