@@ -45,7 +45,9 @@ def make_rig(out: Path) -> Path:
     for m in list(mesh.modifiers):
         mesh.modifiers.remove(m)
     mesh.vertex_groups.clear()
+    world = mesh.matrix_world.copy()
     mesh.parent = None
+    mesh.matrix_world = world  # keep it standing where it stood (the importer's Y-up turn is on the parent)
     bpy.context.view_layer.objects.active = mesh
     dec = mesh.modifiers.new("decimate", "DECIMATE")
     dec.decimate_type = "COLLAPSE"
