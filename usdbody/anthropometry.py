@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -72,6 +72,11 @@ def _frozen_ints(a):
     return arr
 
 
+_SET_FIELDS = ("from_vertices", "to_vertices", "normal_from", "normal_to", "seed")
+_SET_KEYS = {"from_vertices": "from", "to_vertices": "to", "normal_from": "normal_from",
+             "normal_to": "normal_to", "seed": "seed"}  # field -> key in the JSON "weights" object
+
+
 @dataclass(frozen=True, eq=False)
 class GirthLandmark:
     """How one tape girth is placed on the template.
@@ -87,6 +92,9 @@ class GirthLandmark:
     from_vertices, to_vertices, seed : (k,) int64 vertex indices
     normal_from, normal_to : (k,) int64, both empty for the up axis
     fractions : (f0, f1) floats; samples : int; pick : "min" or "max"
+    weights : mapping of a vertex-set field name to (k,) float64 weights summing to 1, for sets that are
+        weighted means rather than plain means (landmarks carried onto another topology by
+        :mod:`usdbody.adopt` are barycentric points on its surface); empty: plain means
     """
 
     name: str
@@ -100,10 +108,22 @@ class GirthLandmark:
     normal_from: np.ndarray
     normal_to: np.ndarray
     seed: np.ndarray
+    weights: Mapping = field(default_factory=dict)
 
     def __post_init__(self):
-        for f in ("from_vertices", "to_vertices", "normal_from", "normal_to", "seed"):
+        for f in _SET_FIELDS:
             object.__setattr__(self, f, _frozen_ints(getattr(self, f)))
+        weights = {}
+        for f, w in dict(self.weights or {}).items():
+            if f not in _SET_FIELDS:
+                raise ParameterError(f"landmark {self.name!r}: weights for unknown vertex set {f!r}")
+            w = np.array(w, dtype=np.float64).reshape(-1)
+            if w.shape != getattr(self, f).shape or not np.isfinite(w).all() or abs(w.sum() - 1.0) > 1e-6:
+                raise ParameterError(f"landmark {self.name!r}: {f} weights must be {getattr(self, f).size} finite "
+                                     f"numbers summing to 1")
+            w.setflags(write=False)
+            weights[f] = w
+        object.__setattr__(self, "weights", MappingProxyType(weights))
         object.__setattr__(self, "fractions", tuple(float(x) for x in self.fractions))
         where = f"landmark {self.name!r}"
         if len(self.fractions) != 2:
@@ -121,6 +141,13 @@ class GirthLandmark:
     def uses_up_normal(self) -> bool:
         return self.normal_from.size == 0
 
+    def set_mean(self, points, f: str):
+        """(B, 3) the (weighted) mean of vertex set ``f`` on bodies points (B, n, 3)."""
+        idx = getattr(self, f)
+        if f in self.weights:
+            return np.einsum("k,bkc->bc", self.weights[f], points[:, idx])
+        return points[:, idx].mean(axis=1)
+
     def to_dict(self) -> dict:
         normal = "up" if self.uses_up_normal else {"from": self.normal_from.tolist(), "to": self.normal_to.tolist()}
         d = {"description": self.description, "region": self.region, "from": self.from_vertices.tolist(),
@@ -128,6 +155,8 @@ class GirthLandmark:
              "pick": self.pick, "normal": normal}
         if self.seed.size:
             d["seed"] = self.seed.tolist()
+        if self.weights:
+            d["weights"] = {_SET_KEYS[f]: w.tolist() for f, w in self.weights.items()}
         return d
 
     @classmethod
@@ -135,9 +164,11 @@ class GirthLandmark:
         try:
             normal = d.get("normal", "up")
             nf, nt = ([], []) if normal == "up" else (normal["from"], normal["to"])
+            keys = {v: k for k, v in _SET_KEYS.items()}
+            weights = {keys.get(k, k): v for k, v in dict(d.get("weights", {})).items()}
             return cls(name, str(d.get("description", "")), str(d["region"]), d["from"], d["to"],
                        d.get("fractions", (0.0, 0.0)), int(d.get("samples", 1)), str(d.get("pick", "max")),
-                       nf, nt, d.get("seed", []))
+                       nf, nt, d.get("seed", []), weights)
         except (KeyError, TypeError, ValueError) as exc:
             raise ParameterError(f"landmark {name!r}: malformed entry ({exc!r})") from exc
 
@@ -219,6 +250,28 @@ def load_landmarks(path=None) -> Landmarks:
         except OSError as exc:
             raise ParameterError(f"landmarks: cannot read {str(path)!r} ({exc.strerror})") from exc
     return Landmarks.from_json(text)
+
+
+LANDMARKS_INFO_KEY = "landmarks"  # a template's customData usdbody key holding its own landmarks (JSON)
+
+
+def template_landmarks(template=None, n_vertices=None, what: str = "body") -> Landmarks:
+    """The landmarks that measure bodies of ``template``'s topology.
+
+    An adopted template (``usdbody adopt-template``) carries its own in ``info["landmarks"]`` (JSON);
+    any other template, or none, uses the package's (MakeHuman's topology). ``n_vertices`` (default:
+    the template's) must match them, else ParameterError saying which template to pass.
+    """
+    info = dict(getattr(template, "info", None) or {})
+    text = info.get(LANDMARKS_INFO_KEY)
+    lm = Landmarks.from_json(text) if text else load_landmarks()
+    n = int(n_vertices if n_vertices is not None else getattr(template, "n_vertices", lm.n_vertices))
+    if n != lm.n_vertices:
+        raise ParameterError(
+            f"{what}: has {n} vertices, the measuring landmarks are defined on {lm.n_vertices}"
+            + ("" if text else " (MakeHuman's topology); for a studio rig's topology pass its adopted template "
+                               "(usdbody adopt-template) with --template"))
+    return lm
 
 
 # ----------------------------------------------------------------------------- mesh cutting
@@ -559,18 +612,18 @@ def _check_sexes(sexes, names):
 
 def _girth_planes(points, lm: GirthLandmark):
     """Planes of one landmark on B bodies: normals (B, 3), levels (B, K), seeds (B, K, 3)."""
-    a = points[:, lm.from_vertices].mean(axis=1)
-    b = points[:, lm.to_vertices].mean(axis=1)
+    a = lm.set_mean(points, "from_vertices")
+    b = lm.set_mean(points, "to_vertices")
     fr = np.linspace(lm.fractions[0], lm.fractions[1], int(lm.samples))
     centres = a[:, None] + fr[None, :, None] * (b - a)[:, None]  # (B, K, 3)
     if lm.uses_up_normal:
         normals = np.broadcast_to(UP, a.shape).copy()
     else:
-        normals = points[:, lm.normal_to].mean(axis=1) - points[:, lm.normal_from].mean(axis=1)
+        normals = lm.set_mean(points, "normal_to") - lm.set_mean(points, "normal_from")
         normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     levels = np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
-        s = points[:, lm.seed].mean(axis=1)  # (B, 3)
+        s = lm.set_mean(points, "seed")  # (B, 3)
         off = np.einsum("bc,bc->b", s, normals)[:, None] - levels  # (B, K)
         seeds = s[:, None, :] - off[..., None] * normals[:, None, :]
     else:

@@ -1,0 +1,142 @@
+"""Registration of a reference template's surface onto a rig's rest shape (clean meshes, same dress pose).
+
+A studio rig is a clean mesh in a dress pose close to the reference's, so this is not scan
+registration (that is :mod:`usdbody.registration`): a similarity from stature and footprint, a check
+that every limb lies where the reference's does, then a few rounds of closest-point deformation held
+smooth by the reference's graph Laplacian.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
+
+from ..errors import InputError
+from .surface import closest_points, triangulate
+
+POSE_TOLERANCE = 0.05  # m: a reference vertex this far from the rig's surface (after alignment) is "off"
+POSE_FRACTION = 0.25  # a part with more of its vertices off than this is in another pose
+NOT_A_BODY_FRACTION = 0.6  # this much of the whole reference off: the rig is not a body like it
+REFINE_THRESHOLD = 1e-3  # m: mean distance below which the aligned reference already lies on the rig
+STIFFNESS = (30.0, 10.0, 3.0, 1.0)  # Laplacian weights of the deformation rounds, stiff to loose
+
+__all__ = ["similarity", "part_labels", "pose_problem", "register_surface", "Registration"]
+
+
+def similarity(ref_points, rig_points):
+    """Uniform scale and translation taking the reference onto the rig: (scale, translation (3,)).
+
+    Stature ratio for the scale; soles (minimum height) and the horizontal bounding-box centre for the
+    translation. Both bodies are metres, Y up, facing +Z.
+    """
+    ref_points, rig_points = np.asarray(ref_points), np.asarray(rig_points)
+    s = np.ptp(rig_points[:, 1]) / np.ptp(ref_points[:, 1])
+    lo_r, hi_r = ref_points.min(0) * s, ref_points.max(0) * s
+    lo_p, hi_p = rig_points.min(0), rig_points.max(0)
+    t = 0.5 * (lo_p + hi_p) - 0.5 * (lo_r + hi_r)
+    t[1] = lo_p[1] - lo_r[1]
+    return float(s), t
+
+
+_SIDE = [(re.compile(r"(_l|\.l)$|^l_|left", re.I), "left"),
+         (re.compile(r"(_r|\.r)$|^r_|right", re.I), "right")]
+_LIMB = [(re.compile(r"clav|shoulder|arm|elbow|hand|wrist|thumb|index|middle|ring|pinky|finger", re.I), "arm"),
+         (re.compile(r"thigh|leg|knee|calf|shin|foot|ankle|ball|toe", re.I), "leg"),
+         (re.compile(r"neck|head|jaw|eye", re.I), "head")]
+
+
+def part_labels(joint_names) -> list:
+    """A body-part label per joint from its name ("left arm", "right leg", "head", "torso"), as
+    MakeHuman, Mixamo and most studio rigs name bones; a joint no rule recognises keeps its own name."""
+    out = []
+    for nm in joint_names:
+        limb = next((lab for rx, lab in _LIMB if rx.search(nm)), None)
+        side = next((lab for rx, lab in _SIDE if rx.search(nm)), None)
+        if limb is None:
+            out.append("torso" if re.search(r"pelvis|hip|spine|chest|root|torso|belly", nm, re.I) else nm)
+        elif limb == "head":
+            out.append("head")
+        else:
+            out.append(f"{side} {limb}" if side else limb)
+    return out
+
+
+def pose_problem(ref_template, aligned_ref, rig_points, rig_triangles, what: str) -> str | None:
+    """Why the rig's dress pose is not the reference's, or None.
+
+    Each reference vertex belongs to the part of its most-weighted joint; a part with more than
+    ``POSE_FRACTION`` of its vertices farther than ``POSE_TOLERANCE`` from the rig's surface (after the
+    similarity) is in another pose.
+    """
+    _, _, dist = closest_points(rig_points, rig_triangles, aligned_ref)
+    off = dist > POSE_TOLERANCE
+    if off.mean() > NOT_A_BODY_FRACTION:
+        return (f"{what}: does not look like a body: {100 * off.mean():.0f} % of the reference's surface is more "
+                f"than {100 * POSE_TOLERANCE:.0f} cm from it after matching stature and footprint; expected a "
+                f"human rig in the reference's dress pose")
+    labels = np.asarray(part_labels(ref_template.rig.joint_names))
+    dominant = ref_template.joint_indices[np.arange(ref_template.n_vertices),
+                                         np.argmax(ref_template.joint_weights, axis=1)]
+    part = labels[dominant]
+    bad = []
+    for name in sorted(set(part.tolist())):
+        sel = part == name
+        if sel.sum() >= 20 and off[sel].mean() > POSE_FRACTION:
+            bad.append(f"{name} ({100 * off[sel].mean():.0f} % off, median {100 * np.median(dist[sel]):.0f} cm)")
+    if bad:
+        return (f"{what}: its dress pose is far from the reference's at the {', '.join(bad)}; expected the "
+                f"reference's dress pose (pose the rig like it, or pass a --reference in the rig's pose)")
+    return None
+
+
+def _laplacian(n, triangles):
+    """Uniform graph Laplacian (n, n) CSR of a triangle mesh: I - D^-1 A."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    e = np.concatenate([e, e[:, ::-1]])
+    adj = scipy.sparse.csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    adj.data[:] = 1.0  # duplicates from shared edges count once
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    deg[deg == 0] = 1.0
+    return (scipy.sparse.identity(n, format="csr") - scipy.sparse.diags(1.0 / deg) @ adj).tocsr()
+
+
+class Registration:
+    """The reference's surface registered onto a rig's rest shape.
+
+    Attributes after :meth:`fit`: ``scale_``, ``translation_`` (the similarity), ``points_`` (n_ref, 3)
+    the registered reference vertices, ``distance_`` (n_ref,) their distance to the rig's surface,
+    ``rounds_`` the deformation rounds run (0 when the similarity already lies on the rig).
+    """
+
+    def __init__(self, stiffness=STIFFNESS, refine_threshold: float = REFINE_THRESHOLD):
+        self.stiffness = tuple(float(s) for s in stiffness)
+        self.refine_threshold = float(refine_threshold)
+
+    def fit(self, ref_template, rig_points, rig_triangles, what: str = "rig") -> "Registration":
+        ref_tris = triangulate(ref_template.face_vertex_counts, ref_template.face_vertex_indices)
+        s, t = similarity(ref_template.points, rig_points)
+        x0 = ref_template.points * s + t
+        why = pose_problem(ref_template, x0, rig_points, rig_triangles, what)
+        if why:
+            raise InputError(why)
+        x = x0
+        idx, bary, dist = closest_points(rig_points, rig_triangles, x)
+        rounds = 0
+        if dist.mean() > self.refine_threshold:
+            lap = _laplacian(len(x0), ref_tris)
+            ltl = (lap.T @ lap).tocsc()
+            eye = scipy.sparse.identity(len(x0), format="csc")
+            delta0 = lap @ x0
+            for a in self.stiffness:
+                solve = scipy.sparse.linalg.factorized((a * ltl + eye).tocsc())
+                for _ in range(3):
+                    target = np.einsum("ik,ikc->ic", bary, rig_points[idx])
+                    rhs = a * (lap.T @ delta0) + target
+                    x = np.stack([solve(rhs[:, c]) for c in range(3)], axis=1)
+                    idx, bary, dist = closest_points(rig_points, rig_triangles, x)
+                    rounds += 1
+        self.scale_, self.translation_, self.points_, self.distance_, self.rounds_ = s, t, x, dist, rounds
+        return self
