@@ -31,6 +31,8 @@ COMMANDS = (
     "export_variant",
     "preview",
     "demo",
+    "adopt_template",
+    "transfer",
 )
 
 

@@ -9,7 +9,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .anthropometry import MEASUREMENT_FIELDS, Landmarks, load_landmarks, measure
+from .anthropometry import MEASUREMENT_FIELDS, Landmarks, measure, template_landmarks
 from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
@@ -108,7 +108,7 @@ class BodyShapeModel:
                                  f"{len(self.parameters) + 2}")
         if bodies.points.shape[1] != template.n_vertices:
             raise TopologyError(f"examples have {bodies.points.shape[1]} vertices, the template has {template.n_vertices}")
-        self.landmarks_ = landmarks if landmarks is not None else load_landmarks()
+        self.landmarks_ = landmarks if landmarks is not None else template_landmarks(template)
         say("measuring")
         if measurements is None:
             measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,

@@ -95,6 +95,10 @@ def run(args) -> int:
         if not isinstance(joint_map, dict) or not all(isinstance(k, str) and isinstance(v, str)
                                                       for k, v in joint_map.items()):
             raise InputError(f"{args.joint_map}: --joint-map must be a JSON object of joint names to joint names")
+    if joint_map is None:  # an adopted rig: motions for its reference's skeleton play through its matches
+        from ..usdio.surface_map import adopted_joint_names
+
+        joint_map = adopted_joint_names(args.asset, args.prim)
     pose = _json(args.reference_pose, "--reference-pose") if args.reference_pose else None
     motion = load_motion(args)
     name = args.name or animation_name(Path(args.animation).stem)

@@ -67,13 +67,14 @@ def run(args) -> int:
     bodies = examples_io.read_examples(args.examples, template)
     # The plausibility guard, before anything is fitted: each body's shape in space, then its
     # measurements (measured once here and handed to the fit).
-    from ..anthropometry import measure
+    from ..anthropometry import measure, template_landmarks
     from ..plausibility import check_body, check_measurements
 
     for name, pts in zip(bodies.names, bodies.points):
         check_body(pts, f"{args.examples}:{name}", reference=template.points)
     measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
-                           bodies.sexes, names=bodies.names)
+                           bodies.sexes, landmarks=template_landmarks(template, what=str(args.template)),
+                           names=bodies.names)
     check_measurements(measurements, [f"{args.examples}:{n}" for n in bodies.names])
     cal = tuple(args.calibrate) if args.calibrate and [c.lower() for c in args.calibrate] != ["none"] else None
     if args.bounds and cal is None:

@@ -26,7 +26,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..anthropometry import measure
+    from ..anthropometry import measure, template_landmarks
     from ..errors import ParameterError
     from ..plausibility import IMPORT_OPTIONS, check_body, check_measurements
     from ..meshfiles import read_mesh_points
@@ -56,7 +56,8 @@ def run(args) -> int:
         prov.append({"source_file": str(Path(f).resolve().name)})
     bodies = BodySet(names=names, sexes=[args.sex] * len(names), points=np.stack(points), provenance=prov)
     check_measurements(measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
-                               list(bodies.sexes), names=names), list(args.files))
+                               list(bodies.sexes), landmarks=template_landmarks(template, what=str(args.template)),
+                               names=names), list(args.files))
     examples_io.write_examples(template, bodies, out)
     print(f"{out}: {len(names)} bodies imported")
     return 0

@@ -35,15 +35,20 @@ def add_arguments(p):
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
-def measure_loaded(bodies):
-    """Measurements of LoadedBody records (grouped by topology, in input order)."""
+def measure_loaded(bodies, template=None):
+    """Measurements of LoadedBody records (grouped by topology, in input order).
+
+    The landmarks are the template's (an adopted template carries its own), else the first body's
+    own asset's, else the package's (MakeHuman's topology)."""
     import numpy as np
 
-    from ..anthropometry import measure
+    from ..anthropometry import measure, template_landmarks
 
     first = bodies[0]
+    lm = template_landmarks(template if template is not None else first.rigged, n_vertices=len(first.points),
+                            what=first.what or first.name)
     return measure(np.stack([b.points for b in bodies]), first.face_vertex_counts, first.face_vertex_indices,
-                   [b.sex for b in bodies], names=[b.name for b in bodies])
+                   [b.sex for b in bodies], landmarks=lm, names=[b.name for b in bodies])
 
 
 def run(args) -> int:
@@ -57,7 +62,7 @@ def run(args) -> int:
     bodies = load_bodies(args.file, body=args.body, prim=args.prim, template=template, sex=args.sex,
                          variant=args.variant, all_variants=args.all_variants, variant_set=args.variant_set,
                          mesh_scale=args.mesh_scale, mesh_up=args.mesh_up, check="geometry")
-    m = measure_loaded(bodies)
+    m = measure_loaded(bodies, template)
     from ..plausibility import check_measurements
 
     check_measurements(m, [b.what for b in bodies])

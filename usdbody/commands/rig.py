@@ -38,6 +38,9 @@ def rig_loaded(template, loaded, name=None):
     info = {"sex": loaded.sex, "rig": dict(template.info).get("rig", ""), "source_body": loaded.name,
             "template_topology": topology_checksum(template),
             "joints": "regressor" if template.joint_regressor is not None else "skinning fit"}
+    for key in ("landmarks", "joint_matches"):  # an adopted template's: the body measures and animates alone
+        if key in dict(template.info):
+            info[key] = dict(template.info)[key]
     return rigged.replace(info=info)
 
 

@@ -1,0 +1,88 @@
+"""``usdbody adopt-template``: a studio's own UsdSkel rig as a usdbody template."""
+
+from __future__ import annotations
+
+NAME = "adopt-template"
+HELP = "make a usdbody template from any UsdSkel rig of a human (its own topology, joints and weights)"
+DESCRIPTION = """Make a usdbody template from a studio's own UsdSkel rig of a human in a dress pose
+close to the reference template's. The rig may have any topology (about 3k vertices and up), any
+joint names and count, and any layout a DCC writes (transforms, Z up, centimetres).
+
+The reference's surface is registered onto the rig's rest shape. Then the new template gets:
+  - the reference's measuring landmarks, as weighted vertex sets on the rig's surface, so every
+    measurement (stature, girths, fat %%) means the same on it;
+  - a joint regressor for the rig's own joints: a rig joint that matches a reference joint (by
+    position, within 3 cm, or through --joint-map) lands where the reference's would; any other
+    follows from the surface around it;
+  - the two surface maps (reference -> rig, rig -> reference), which `usdbody transfer` uses to move
+    correspondence sets between the topologies.
+The rig's points, faces, UVs, joint names, hierarchy and skin weights are kept as they are. The
+output is in metres, Y up.
+
+--joint-map FILE pairs rig joints with reference joints when their positions do not: JSON
+{"rig_joint": "reference_joint", ...} or lines "rig_joint reference_joint" ('-' for none).
+
+examples:
+  usdbody adopt-template char_rig.usdc --sex female --out char_template.usda
+  usdbody transfer sample_assets/examples_female.usdc --to char_template.usda --out char_female.usdc
+  usdbody fit --template char_template.usda --examples char_female.usdc --out char_model.usdc"""
+
+
+def add_arguments(p):
+    p.add_argument("rig", help="the studio rig: a USD file with a SkelRoot, a Skeleton and a skinned Mesh")
+    p.add_argument("--prim", metavar="PATH", help="the rig's SkelRoot (default: the defaultPrim or the only one)")
+    p.add_argument("--reference", metavar="TEMPLATE",
+                   help="reference template whose landmarks and joints are carried over "
+                        "(default: the bundled MakeHuman template, sample_assets/template.usda)")
+    p.add_argument("--joint-map", metavar="FILE", help="rig joint -> reference joint pairs (JSON or text)")
+    p.add_argument("--sex", choices=("female", "male"), help="the rig's sex (recorded on the template)")
+    p.add_argument("--name", metavar="NAME", help="the template's prim name (default: from the rig's file name)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--out", required=True, metavar="TEMPLATE.usda", help="output template (.usda/.usdc)")
+
+
+def default_reference():
+    """The bundled MakeHuman template (sample_assets/template.usda beside the package)."""
+    from pathlib import Path
+
+    from ..errors import InputError
+
+    # No sample-name resolver in the package yet (issue #13 adds one): sample_assets/ sits beside it.
+    path = Path(__file__).resolve().parents[2] / "sample_assets" / "template.usda"
+    if not path.is_file():
+        raise InputError(f"{path}: the bundled reference template is missing; pass --reference TEMPLATE")
+    return path
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from ..adopt.adopt import adopt
+    from ..adopt.carry import read_joint_map
+    from ..atomic import refuse_overwriting_inputs
+    from ..usdio import skel as skel_io
+    from ..usdio.examples import identifier
+    from ..usdio.stage import check_output_path
+    from ..usdio.surface_map import write_adopted
+
+    out = check_output_path(args.out)
+    ref_path = Path(args.reference) if args.reference else default_reference()
+    refuse_overwriting_inputs(out, args.rig, ref_path, args.joint_map)
+    rig = skel_io.read_template(args.rig, args.prim)
+    reference = skel_io.read_template(ref_path)
+    joint_map = (read_joint_map(args.joint_map, rig.rig.joint_paths, reference.rig.joint_paths)
+                 if args.joint_map else None)
+    name = identifier(args.name or Path(args.rig).stem)
+    adopted = adopt(rig, reference, joint_map=joint_map, sex=args.sex, name=name, what=str(args.rig),
+                    reference_name=str(ref_path))
+    write_adopted(adopted, out)
+    rep = adopted.report
+    if args.json:
+        print(json.dumps({"out": str(out), "name": name, **rep, "joint_matches": adopted.matches}, indent=2))
+        return 0
+    print(f"{out}: {name} adopted from {args.rig} ({rep['vertices']} vertices, {rep['joints']} joints, "
+          f"{rep['matched_joints']} matched to {ref_path.name}'s); reference on the rig's surface within "
+          f"{rep['surface_distance_mm']['mean']:.2f} mm on average ({rep['registration_rounds']} deformation "
+          f"rounds); regressed joints {rep['rest_joint_offset_mm']['mean']:.1f} mm from the rig's on average")
+    return 0
