@@ -9,8 +9,12 @@ write its report, rig two sample women, modify each (fat % at the sample's 5th a
 percentiles, a lower and a higher hip-to-waist ratio, stature -8 / +8 cm, all --exact), animate
 them with the procedural walk, draw previews, validate every USD file, and write index.md.
 
-example:
-  usdbody demo --out demo"""
+With --template, the same runs on another template: a studio rig adopted with adopt-template gets
+the sample women moved onto its topology first, and every output carries the rig's joints.
+
+examples:
+  usdbody demo --out demo
+  usdbody demo --template char_template.usda --out demo_char"""
 
 N_BODIES = 2
 
@@ -18,6 +22,10 @@ N_BODIES = 2
 def add_arguments(p):
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; files in it are replaced)")
     p.add_argument("--samples", metavar="DIR", help="sample assets folder (default: the repository's sample_assets)")
+    p.add_argument("--template", metavar="T",
+                   help="run on this template instead of the sample one: an adopted studio rig (usdbody "
+                        "adopt-template; the sample women are moved onto it first with transfer) or a template "
+                        "in the sample sets' topology")
 
 
 def _sample_dir(arg):
@@ -67,6 +75,15 @@ def run(args) -> int:
 
     template = str(samples / "template.usda")
     examples = str(samples / "examples_female.usdc")
+    if args.template:
+        from ..usdio.surface_map import read_surface_maps
+
+        if read_surface_maps(args.template) is not None:
+            moved = str(out / "examples_female_on_template.usdc")
+            step("moving the sample women onto the template's topology",
+                 ["transfer", examples, "--to", str(args.template), "--reference", template, "--out", moved])
+            examples = moved
+        template = str(args.template)
     model = out / "female_model.usdc"
     step("fitting the calibrated female model", ["fit", "--template", template, "--examples", examples,
                                                   "--calibrate", "--bounds", "0.1", "10", "--out", str(model)])
