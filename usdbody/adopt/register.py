@@ -22,8 +22,10 @@ POSE_FRACTION = 0.25  # a part with more of its vertices off than this is in ano
 NOT_A_BODY_FRACTION = 0.6  # this much of the whole reference off: the rig is not a body like it
 REFINE_THRESHOLD = 1e-3  # m: mean distance below which the aligned reference already lies on the rig
 STIFFNESS = (30.0, 10.0, 3.0, 1.0)  # Laplacian weights of the deformation rounds, stiff to loose
+TRIM_ROUNDS = 4  # rounds of the trimmed similarity fit
+TRIM_KEEP = 0.6  # share of the closest pairs each round fits
 
-__all__ = ["similarity", "part_labels", "pose_problem", "register_surface", "Registration"]
+__all__ = ["similarity", "refine_similarity", "part_labels", "pose_problem", "register_surface", "Registration"]
 
 
 def similarity(ref_points, rig_points):
@@ -39,6 +41,26 @@ def similarity(ref_points, rig_points):
     t = 0.5 * (lo_p + hi_p) - 0.5 * (lo_r + hi_r)
     t[1] = lo_p[1] - lo_r[1]
     return float(s), t
+
+
+def refine_similarity(ref_points, rig_points, rig_triangles, scale, translation, rounds: int = TRIM_ROUNDS):
+    """Trimmed closest-point fit of the uniform scale and translation: (scale, translation).
+
+    Each round pairs the scaled reference with its closest points on the rig and refits on the
+    ``TRIM_KEEP`` closest share, so one limb in another pose (which also moves the bounding box) does
+    not pull the rest off.
+    """
+    s, t = float(scale), np.asarray(translation, np.float64)
+    for _ in range(int(rounds)):
+        x = ref_points * s + t
+        idx, bary, dist = closest_points(rig_points, rig_triangles, x)
+        c = np.einsum("ik,ikc->ic", bary, rig_points[idx])
+        keep = dist <= np.quantile(dist, TRIM_KEEP)
+        r, c = ref_points[keep], c[keep]
+        rc, cc = r - r.mean(0), c - c.mean(0)
+        s = float(np.sum(rc * cc) / np.sum(rc * rc))
+        t = c.mean(0) - s * r.mean(0)
+    return s, t
 
 
 _SIDE = [(re.compile(r"(_l|\.l)$|^l_|left", re.I), "left"),
@@ -75,7 +97,7 @@ def pose_problem(ref_template, aligned_ref, rig_points, rig_triangles, what: str
     off = dist > POSE_TOLERANCE
     if off.mean() > NOT_A_BODY_FRACTION:
         return (f"{what}: does not look like a body: {100 * off.mean():.0f} % of the reference's surface is more "
-                f"than {100 * POSE_TOLERANCE:.0f} cm from it after matching stature and footprint; expected a "
+                f"than {100 * POSE_TOLERANCE:.0f} cm from it after matching its scale and position; expected a "
                 f"human rig in the reference's dress pose")
     labels = np.asarray(part_labels(ref_template.rig.joint_names))
     dominant = ref_template.joint_indices[np.arange(ref_template.n_vertices),
@@ -118,6 +140,7 @@ class Registration:
     def fit(self, ref_template, rig_points, rig_triangles, what: str = "rig") -> "Registration":
         ref_tris = triangulate(ref_template.face_vertex_counts, ref_template.face_vertex_indices)
         s, t = similarity(ref_template.points, rig_points)
+        s, t = refine_similarity(ref_template.points, rig_points, rig_triangles, s, t)
         x0 = ref_template.points * s + t
         why = pose_problem(ref_template, x0, rig_points, rig_triangles, what)
         if why:
