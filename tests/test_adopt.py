@@ -235,3 +235,9 @@ def test_joints_without_a_match_follow_the_surface(rig_in, reference):
     # Affine: it commutes with a rigid motion of the body.
     rz = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
     assert np.allclose(reg(rig_in.points @ rz.T + 0.5)[j], reg(rig_in.points)[j] @ rz.T + 0.5)
+
+
+def test_adopting_is_deterministic(adopted, tmp_path):
+    again = tmp_path / "again.usda"
+    assert main(["adopt-template", str(RIG), "--sex", "female", "--out", str(again)]) == 0
+    assert again.read_bytes() == adopted[0].read_bytes()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -57,7 +58,10 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
     to_ref = SurfaceMap.project(rig.points, rig_tris, reg.points_)
     lm = template_landmarks(reference, what=reference_name)
     info_lm = dict(lm.info)
-    info_lm["template"] = f"{rig.n_vertices}-vertex rig {what}, carried from {reference_name} by usdbody adopt-template"
+    # File names, not paths, so the output does not depend on where the command ran.
+    rig_file, ref_file = Path(what).name, Path(reference_name).name
+    info_lm["template"] = (f"{rig.n_vertices}-vertex rig {rig_file}, carried from {ref_file} "
+                           f"by usdbody adopt-template")
     landmarks = carry_landmarks(lm, to_ref, from_ref, info_lm)
     # Where the reference's rules put its joints on the rig's body: the reference's regressor on the
     # registered reference surface (its bind centres, moved by the registration, without one).
@@ -71,7 +75,8 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
     names = {rig.rig.joint_names[a]: reference.rig.joint_names[b] for a, b in matches.items()}
     info = dict(rig.info)
     info.update({
-        "adopted_from": reference_name,
+        "adopted_from": ref_file,
+        "source": rig_file,
         "reference_topology": topology_checksum(reference),
         "joint_matches": names,
         "joints": "regressor",
