@@ -241,3 +241,28 @@ def test_adopting_is_deterministic(adopted, tmp_path):
     again = tmp_path / "again.usda"
     assert main(["adopt-template", str(RIG), "--sex", "female", "--out", str(again)]) == 0
     assert again.read_bytes() == adopted[0].read_bytes()
+
+
+def test_a_rig_unlike_the_reference_is_registered_through_the_shape_prior(tmp_path, reference, capsys):
+    """A held-back MakeHuman man as the "studio rig": his true correspondence with the reference is
+    known (same vertex order), so the surface map must come out close to the identity."""
+    from usdbody.commands.rig import rig_loaded
+    from usdbody.makehuman import MakeHumanSource
+    from usdbody.makehuman_population import sample_population
+    from usdbody.usdio.bodies import LoadedBody
+
+    held = sample_population(MakeHumanSource(SAMPLE / "makehuman"), 1, "male", 778, template=reference)
+    rig = rig_loaded(reference, LoadedBody("held", "male", held.points[0])).replace(joint_regressor=None, info={})
+    skel_io.write_template(rig, tmp_path / "held.usda")
+    out = tmp_path / "held_template.usda"
+    assert main(["adopt-template", str(tmp_path / "held.usda"), "--sex", "male", "--json", "--out", str(out)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["registration"].startswith("scan registration") and rep["matched_joints"] == 53
+    maps = read_surface_maps(out)
+    slide = np.linalg.norm(maps.from_reference(reference.points) - reference.points, axis=1)
+    assert slide.mean() < 4e-3
+    t = skel_io.read_template(out)
+    a = measure(t.points, t.face_vertex_counts, t.face_vertex_indices, "male", template_landmarks(t)).as_records()[0]
+    b = measure(held.points[0], reference.face_vertex_counts, reference.face_vertex_indices, "male").as_records()[0]
+    for k, tol in (("stature_cm", 0.5), ("waist_cm", 2), ("hip_cm", 2), ("neck_cm", 4)):
+        assert abs(a[k] - b[k]) <= tol / 100 * b[k], (k, a[k], b[k])

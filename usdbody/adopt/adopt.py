@@ -41,11 +41,13 @@ class Adopted:
 
 
 def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=None, what="rig",
-          reference_name="reference") -> Adopted:
+          reference_name="reference", prior=None) -> Adopted:
     """Adopt ``rig`` (read by usdio in metres, Y up, at rest) as a template, through ``reference``.
 
     joint_map : {rig joint leaf: reference joint leaf or None} (read_joint_map), or None
     sex : "female", "male" or None (recorded in info)
+    prior : usdbody.registration.ShapePrior in the reference's topology, for rigs whose rest shape
+        differs from the reference's (adopt.register); None
     """
     if rig.n_vertices < MIN_VERTICES:
         raise InputError(f"{what}: has {rig.n_vertices} vertices; expected a body mesh of {MIN_VERTICES} or more")
@@ -53,7 +55,7 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
         raise InputError(f"sex {sex!r}, expected one of {', '.join(SEXES)}")
     rig_tris = triangulate(rig.face_vertex_counts, rig.face_vertex_indices)
     ref_tris = triangulate(reference.face_vertex_counts, reference.face_vertex_indices)
-    reg = Registration().fit(reference, rig.points, rig_tris, what)
+    reg = Registration().fit(reference, rig.points, rig_tris, what, prior=prior)
     from_ref = SurfaceMap.project(reg.points_, ref_tris, rig.points)
     to_ref = SurfaceMap.project(rig.points, rig_tris, reg.points_)
     lm = template_landmarks(reference, what=reference_name)
@@ -88,7 +90,7 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
     moved = np.linalg.norm(regressor(rig.points) - rig.rig.bind_positions, axis=1)
     report = {
         "vertices": rig.n_vertices, "joints": rig.n_joints, "matched_joints": len(matches),
-        "registration_rounds": reg.rounds_, "scale": reg.scale_,
+        "registration_rounds": reg.rounds_, "registration": reg.method_, "scale": reg.scale_,
         "surface_distance_mm": {"mean": 1e3 * float(reg.distance_.mean()),
                                 "max": 1e3 * float(reg.distance_.max())},
         "rest_joint_offset_mm": {"mean": 1e3 * float(moved.mean()), "max": 1e3 * float(moved.max())},

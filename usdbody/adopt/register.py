@@ -1,9 +1,13 @@
 """Registration of a reference template's surface onto a rig's rest shape (clean meshes, same dress pose).
 
-A studio rig is a clean mesh in a dress pose close to the reference's, so this is not scan
-registration (that is :mod:`usdbody.registration`): a similarity from stature and footprint, a check
-that every limb lies where the reference's does, then a few rounds of closest-point deformation held
-smooth by the reference's graph Laplacian.
+A studio rig is a clean mesh in a dress pose close to the reference's: a similarity from stature and
+footprint (then trimmed closest points), and a check that every limb lies where the reference's does.
+A rig whose rest shape the scaled reference already covers (within ``REFINE_THRESHOLD``) needs no more.
+Any other body is fitted by scan registration (:func:`usdbody.registration.register_surface`: a
+statistical shape prior, skinning about the regressed joints, Laplacian refinement) when a shape prior
+in the reference's topology is given; without one, by a few rounds of closest-point deformation held
+smooth by the reference's graph Laplacian (which lets the correspondence slide along the surface by
+about a centimetre on bodies unlike the reference: give a prior).
 """
 
 from __future__ import annotations
@@ -137,7 +141,9 @@ class Registration:
         self.stiffness = tuple(float(s) for s in stiffness)
         self.refine_threshold = float(refine_threshold)
 
-    def fit(self, ref_template, rig_points, rig_triangles, what: str = "rig") -> "Registration":
+    def fit(self, ref_template, rig_points, rig_triangles, what: str = "rig", prior=None) -> "Registration":
+        """prior : usdbody.registration.ShapePrior in the reference's topology, a function returning
+        one or None (called only when needed), or None."""
         ref_tris = triangulate(ref_template.face_vertex_counts, ref_template.face_vertex_indices)
         s, t = similarity(ref_template.points, rig_points)
         s, t = refine_similarity(ref_template.points, rig_points, rig_triangles, s, t)
@@ -147,8 +153,17 @@ class Registration:
             raise InputError(why)
         x = x0
         idx, bary, dist = closest_points(rig_points, rig_triangles, x)
-        rounds = 0
-        if dist.mean() > self.refine_threshold:
+        rounds, self.method_ = 0, "similarity"
+        if dist.mean() > self.refine_threshold and callable(prior) and not hasattr(prior, "n_components"):
+            prior = prior()
+        if dist.mean() > self.refine_threshold and prior is not None:
+            from ..registration import register_surface
+
+            x = register_surface(ref_template, rig_points, rig_triangles, prior, where=what, check=False).posed
+            idx, bary, dist = closest_points(rig_points, rig_triangles, x)
+            self.method_ = f"scan registration ({prior.source or 'shape prior'})"
+        elif dist.mean() > self.refine_threshold:
+            self.method_ = "Laplacian deformation (no shape prior)"
             lap = _laplacian(len(x0), ref_tris)
             ltl = (lap.T @ lap).tocsc()
             eye = scipy.sparse.identity(len(x0), format="csc")

@@ -35,6 +35,11 @@ def add_arguments(p):
                    help="reference template whose landmarks and joints are carried over "
                         "(default: the bundled MakeHuman template, sample_assets/template.usda)")
     p.add_argument("--joint-map", metavar="FILE", help="rig joint -> reference joint pairs (JSON or text)")
+    p.add_argument("--examples", metavar="SET", action="append",
+                   help="correspondence set in the reference's topology for the shape prior that registers a "
+                        "rig unlike the reference (repeatable; default: examples_female.usdc and examples_male.usdc "
+                        "beside the reference, when they have its topology: for the bundled one, the sample sets)")
+    p.add_argument("--components", type=int, default=40, metavar="K", help="shape prior components (default 40)")
     p.add_argument("--sex", choices=("female", "male"), help="the rig's sex (recorded on the template)")
     p.add_argument("--name", metavar="NAME", help="the template's prim name (default: from the rig's file name)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -54,6 +59,33 @@ def default_reference():
     return path
 
 
+def prior_loader(reference, paths, components, explicit: bool):
+    """A function returning the ShapePrior of the sets at ``paths`` (None when the default sets are
+    missing or in another topology than the reference's)."""
+
+    def load():
+        import numpy as np
+
+        from ..errors import TopologyError, UsdFormatError
+        from ..registration import fit_prior
+        from ..usdio import examples as examples_io
+
+        sets = []
+        for p in paths:
+            try:
+                sets.append(examples_io.read_examples(p, reference).points)
+            except (TopologyError, UsdFormatError):
+                if explicit:
+                    raise
+                return None  # the bundled sets are not in this reference's topology
+        names = ", ".join(Path(p).name for p in paths)
+        return fit_prior(np.concatenate(sets), components, source=f"PCA of {names}")
+
+    from pathlib import Path
+
+    return load
+
+
 def run(args) -> int:
     import json
     from pathlib import Path
@@ -68,14 +100,20 @@ def run(args) -> int:
 
     out = check_output_path(args.out)
     ref_path = Path(args.reference) if args.reference else default_reference()
-    refuse_overwriting_inputs(out, args.rig, ref_path, args.joint_map)
+    refuse_overwriting_inputs(out, args.rig, ref_path, args.joint_map, *(args.examples or ()))
     rig = skel_io.read_template(args.rig, args.prim)
     reference = skel_io.read_template(ref_path)
     joint_map = (read_joint_map(args.joint_map, rig.rig.joint_paths, reference.rig.joint_paths)
                  if args.joint_map else None)
     name = identifier(args.name or Path(args.rig).stem)
+    if args.examples:
+        paths = [Path(p) for p in args.examples]
+    else:
+        paths = [p for p in (ref_path.parent / "examples_female.usdc", ref_path.parent / "examples_male.usdc")
+                 if p.is_file()]
+    prior = prior_loader(reference, paths, args.components, bool(args.examples)) if paths else None
     adopted = adopt(rig, reference, joint_map=joint_map, sex=args.sex, name=name, what=str(args.rig),
-                    reference_name=str(ref_path))
+                    reference_name=str(ref_path), prior=prior)
     write_adopted(adopted, out)
     rep = adopted.report
     if args.json:
@@ -83,6 +121,5 @@ def run(args) -> int:
         return 0
     print(f"{out}: {name} adopted from {args.rig} ({rep['vertices']} vertices, {rep['joints']} joints, "
           f"{rep['matched_joints']} matched to {ref_path.name}'s); reference on the rig's surface within "
-          f"{rep['surface_distance_mm']['mean']:.2f} mm on average ({rep['registration_rounds']} deformation "
-          f"rounds); regressed joints {rep['rest_joint_offset_mm']['mean']:.1f} mm from the rig's on average")
+          f"{rep['surface_distance_mm']['mean']:.2f} mm on average (by {rep['registration']}); regressed joints {rep['rest_joint_offset_mm']['mean']:.1f} mm from the rig's on average")
     return 0
