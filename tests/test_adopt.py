@@ -266,3 +266,28 @@ def test_a_rig_unlike_the_reference_is_registered_through_the_shape_prior(tmp_pa
     b = measure(held.points[0], reference.face_vertex_counts, reference.face_vertex_indices, "male").as_records()[0]
     for k, tol in (("stature_cm", 0.5), ("waist_cm", 2), ("hip_cm", 2), ("neck_cm", 4)):
         assert abs(a[k] - b[k]) <= tol / 100 * b[k], (k, a[k], b[k])
+
+
+def test_register_puts_scans_straight_onto_the_adopted_rig(adopted, tmp_path, reference):
+    """usdbody register with the adopted template and a prior of the transferred women: a synthetic
+    scan of a held-back woman lands on the rig's topology where her true body, mapped, lies."""
+    import trimesh
+
+    from usdbody.makehuman import MakeHumanSource
+    from usdbody.makehuman_population import sample_population
+    from usdbody.registration.synthetic import make_scan
+    from usdbody.usdio.examples import read_examples
+
+    tpl, women = adopted
+    held = sample_population(MakeHumanSource(SAMPLE / "makehuman"), 1, "female", 779, template=reference)
+    v, f, _, _ = make_scan(held.points[0], reference.face_vertex_counts, reference.face_vertex_indices,
+                           np.random.default_rng(0), pitch=0.006)
+    scan = tmp_path / "scan.ply"
+    trimesh.Trimesh(v, f, process=False).export(scan)
+    out = tmp_path / "scan_on_rig.usdc"
+    assert main(["register", "--template", str(tpl), "--examples", str(women), "--sex", "female", str(scan),
+                 "--out", str(out)]) == 0
+    got = read_examples(out).points[0]
+    truth = read_surface_maps(tpl).from_reference(held.points[0])
+    assert got.shape == (7359, 3)
+    assert np.linalg.norm(got - truth, axis=1).mean() < 6e-3
