@@ -53,7 +53,10 @@ def run(args) -> int:
     sex = sexes[0] if len(sexes) == 1 else "female"
     measured = measure_params(model, template, shape.points, sex)
     body = body.replace(info={"sex": sex, "synthesized": {p: float(v) for p, v in zip(model.parameter_names, x)},
-                              "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)}})
+                              "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)},
+                              # an adopted template's: the body measures and animates without it
+                              **{k: dict(template.info)[k] for k in ("landmarks", "joint_matches")
+                                 if k in dict(template.info)}})
     skel_io.write_template(body, out)
     cells = ", ".join(f"{p}={v:.3f} (asked {t:.3f})" for p, v, t in zip(model.parameter_names, measured, x))
     print(f"{out}: average {sex} body: {cells}")
