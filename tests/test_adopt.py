@@ -291,3 +291,30 @@ def test_register_puts_scans_straight_onto_the_adopted_rig(adopted, tmp_path, re
     truth = read_surface_maps(tpl).from_reference(held.points[0])
     assert got.shape == (7359, 3)
     assert np.linalg.norm(got - truth, axis=1).mean() < 6e-3
+
+
+def test_the_pose_check_passes_bodies_unlike_the_reference_and_refuses_turned_limbs(reference):
+    """MakeHuman bodies over wide slider ranges are in the reference's dress pose; a leg turned 15
+    degrees out is not."""
+    from usdbody.adopt.register import pose_problem, refine_similarity, similarity
+    from usdbody.jointregressor import wide_bodies
+    from usdbody.makehuman import MakeHumanSource
+
+    tris = triangulate(reference.face_vertex_counts, reference.face_vertex_indices)
+
+    def problem(p):
+        s, t = refine_similarity(reference.points, p, tris, *similarity(reference.points, p))
+        return pose_problem(reference, reference.points * s + t, p, tris, "body")
+
+    wide = wide_bodies(MakeHumanSource(SAMPLE / "makehuman"), reference, 8, 31337)
+    assert [problem(p) for p in wide.points] == [None] * 8
+    names = reference.rig.joint_names
+    leg = np.isin(reference.joint_indices[np.arange(reference.n_vertices), np.argmax(reference.joint_weights, 1)],
+                  [i for i, lab in enumerate(part_labels(names)) if lab == "right leg"])
+    hip = reference.rig.bind_positions[names.index("thigh_r")]
+    a = np.radians(15) * np.sign(hip[0])
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    p = reference.points.copy()
+    p[leg] = (p[leg] - hip) @ rz.T + hip
+    why = problem(p)
+    assert why is not None and "right leg" in why and "arm" not in why

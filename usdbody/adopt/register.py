@@ -21,9 +21,12 @@ import scipy.sparse.linalg
 from ..errors import InputError
 from .surface import closest_points, triangulate
 
-POSE_TOLERANCE = 0.05  # m: a reference vertex this far from the rig's surface (after alignment) is "off"
+# A reference vertex this far from the rig's surface (after the similarity) is "off". MakeHuman bodies
+# far from the reference (24 wide-range bodies: weight, muscle, proportions 0..1) have at most 1 % of
+# any part off; an arm turned 10 degrees has none, 15 degrees 59 %; a leg turned 10 degrees 58 %.
+POSE_TOLERANCE = 0.08  # m
 POSE_FRACTION = 0.25  # a part with more of its vertices off than this is in another pose
-NOT_A_BODY_FRACTION = 0.6  # this much of the whole reference off: the rig is not a body like it
+BODY_TOLERANCE, NOT_A_BODY_FRACTION = 0.05, 0.6  # this much of the reference 5 cm off: not a body like it
 REFINE_THRESHOLD = 1e-3  # m: mean distance below which the aligned reference already lies on the rig
 STIFFNESS = (30.0, 10.0, 3.0, 1.0)  # Laplacian weights of the deformation rounds, stiff to loose
 TRIM_ROUNDS = 4  # rounds of the trimmed similarity fit
@@ -98,11 +101,12 @@ def pose_problem(ref_template, aligned_ref, rig_points, rig_triangles, what: str
     similarity) is in another pose.
     """
     _, _, dist = closest_points(rig_points, rig_triangles, aligned_ref)
-    off = dist > POSE_TOLERANCE
-    if off.mean() > NOT_A_BODY_FRACTION:
-        return (f"{what}: does not look like a body: {100 * off.mean():.0f} % of the reference's surface is more "
-                f"than {100 * POSE_TOLERANCE:.0f} cm from it after matching its scale and position; expected a "
+    far = np.mean(dist > BODY_TOLERANCE)
+    if far > NOT_A_BODY_FRACTION:
+        return (f"{what}: does not look like a body: {100 * far:.0f} % of the reference's surface is more "
+                f"than {100 * BODY_TOLERANCE:.0f} cm from it after matching its scale and position; expected a "
                 f"human rig in the reference's dress pose")
+    off = dist > POSE_TOLERANCE
     labels = np.asarray(part_labels(ref_template.rig.joint_names))
     dominant = ref_template.joint_indices[np.arange(ref_template.n_vertices),
                                          np.argmax(ref_template.joint_weights, axis=1)]
@@ -116,6 +120,19 @@ def pose_problem(ref_template, aligned_ref, rig_points, rig_triangles, what: str
         return (f"{what}: its dress pose is far from the reference's at the {', '.join(bad)}; expected the "
                 f"reference's dress pose (pose the rig like it, or pass a --reference in the rig's pose)")
     return None
+
+
+def extremities(points) -> np.ndarray:
+    """(7,) vertex ids of shape-independent extreme points of a body standing in a dress pose (metres,
+    Y up, facing +Z): the top of the head, the outermost point on each side (the hands), and the front
+    and back of each foot (toes and heels, in the lowest tenth of the stature)."""
+    p = np.asarray(points)
+    low = p[:, 1] <= p[:, 1].min() + 0.1 * np.ptp(p[:, 1])
+    out = [int(np.argmax(p[:, 1])), int(np.argmax(p[:, 0])), int(np.argmin(p[:, 0]))]
+    for side in (p[:, 0] > 0, p[:, 0] <= 0):
+        sel = np.nonzero(low & side)[0]
+        out += [int(sel[np.argmax(p[sel, 2])]), int(sel[np.argmin(p[sel, 2])])]
+    return np.array(out, np.int64)
 
 
 def _laplacian(n, triangles):
@@ -159,7 +176,11 @@ class Registration:
         if dist.mean() > self.refine_threshold and prior is not None:
             from ..registration import register_surface
 
-            x = register_surface(ref_template, rig_points, rig_triangles, prior, where=what, check=False).posed
+            # The rig already stands as the reference does: extremities paired on both bodies fix the
+            # heading and placement, where a search over headings could settle facing backwards.
+            marks = (extremities(x0), rig_points[extremities(rig_points)])
+            x = register_surface(ref_template, rig_points, rig_triangles, prior, where=what, check=False,
+                                 landmarks=marks).posed
             idx, bary, dist = closest_points(rig_points, rig_triangles, x)
             self.method_ = f"scan registration ({prior.source or 'shape prior'})"
         elif dist.mean() > self.refine_threshold:
