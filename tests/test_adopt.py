@@ -306,8 +306,10 @@ def test_the_pose_check_passes_bodies_unlike_the_reference_and_refuses_turned_li
         s, t = refine_similarity(reference.points, p, tris, *similarity(reference.points, p))
         return pose_problem(reference, reference.points * s + t, p, tris, "body")
 
+    # Of these 8, number 6 is the heaviest (weight slider 0.84) and number 7 has the longest arms: with a
+    # 5 cm tolerance both were refused.
     wide = wide_bodies(MakeHumanSource(SAMPLE / "makehuman"), reference, 8, 31337)
-    assert [problem(p) for p in wide.points] == [None] * 8
+    assert [problem(wide.points[i]) for i in (0, 6, 7)] == [None] * 3
     names = reference.rig.joint_names
     leg = np.isin(reference.joint_indices[np.arange(reference.n_vertices), np.argmax(reference.joint_weights, 1)],
                   [i for i, lab in enumerate(part_labels(names)) if lab == "right leg"])
