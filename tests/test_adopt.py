@@ -306,7 +306,7 @@ def test_the_pose_check_passes_bodies_unlike_the_reference_and_refuses_turned_li
         s, t = refine_similarity(reference.points, p, tris, *similarity(reference.points, p))
         return pose_problem(reference, reference.points * s + t, p, tris, "body")
 
-    # Of these 8, number 6 is the heaviest (weight slider 0.84) and number 7 has the longest arms: with a
+    # Of these 8, number 6 is heavy (weight slider 0.84) and number 7's arms lie a median 5 cm off the reference's: with a
     # 5 cm tolerance both were refused.
     wide = wide_bodies(MakeHumanSource(SAMPLE / "makehuman"), reference, 8, 31337)
     assert [problem(wide.points[i]) for i in (0, 6, 7)] == [None] * 3
