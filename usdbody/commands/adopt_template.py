@@ -24,18 +24,20 @@ output is in metres, Y up.
 
 examples:
   usdbody adopt-template char_rig.usdc --sex female --out char_template.usda
-  usdbody transfer sample_assets/examples_female.usdc --to char_template.usda --out char_female.usdc
+  usdbody transfer examples_female --to char_template.usda --out char_female.usdc
   usdbody fit --template char_template.usda --examples char_female.usdc --out char_model.usdc"""
 
 
 def add_arguments(p):
-    p.add_argument("rig", help="the studio rig: a USD file with a SkelRoot, a Skeleton and a skinned Mesh")
+    from ..samples import input_path
+
+    p.add_argument("rig", type=input_path, help="the studio rig: a USD file with a SkelRoot, a Skeleton and a skinned Mesh")
     p.add_argument("--prim", metavar="PATH", help="the rig's SkelRoot (default: the defaultPrim or the only one)")
-    p.add_argument("--reference", metavar="TEMPLATE",
+    p.add_argument("--reference", metavar="TEMPLATE", type=input_path,
                    help="reference template whose landmarks and joints are carried over "
-                        "(default: the bundled MakeHuman template, sample_assets/template.usda)")
+                        "(default: the bundled MakeHuman template, the sample 'template')")
     p.add_argument("--joint-map", metavar="FILE", help="rig joint -> reference joint pairs (JSON or text)")
-    p.add_argument("--examples", metavar="SET", action="append",
+    p.add_argument("--examples", metavar="SET", action="append", type=input_path,
                    help="correspondence set in the reference's topology for the shape prior that registers a "
                         "rig unlike the reference (repeatable; default: examples_female.usdc and examples_male.usdc "
                         "beside the reference, when they have its topology: for the bundled one, the sample sets)")
@@ -47,16 +49,10 @@ def add_arguments(p):
 
 
 def default_reference():
-    """The bundled MakeHuman template (sample_assets/template.usda beside the package)."""
-    from pathlib import Path
+    """The bundled MakeHuman template (the sample named 'template')."""
+    from ..samples import sample_path
 
-    from ..errors import InputError
-
-    # No sample-name resolver in the package yet (issue #13 adds one): sample_assets/ sits beside it.
-    path = Path(__file__).resolve().parents[2] / "sample_assets" / "template.usda"
-    if not path.is_file():
-        raise InputError(f"{path}: the bundled reference template is missing; pass --reference TEMPLATE")
-    return path
+    return sample_path("template")
 
 
 def prior_loader(reference, paths, components, explicit: bool):

@@ -20,14 +20,16 @@ dots: the set records no joint hierarchy).
 examples:
   usdbody preview female_007_shapes.usda --out shapes.png
   usdbody preview female_007_walk.usda --variant heavy --frame 12 --joints --out heavy_12.png
-  usdbody preview sample_assets/examples_female.usdc --body female_007 --out female_007.png"""
+  usdbody preview examples_female --body female_007 --out female_007.png"""
 
 MAX_SET_BODIES = 12  # of a correspondence set, so a preview of 60 bodies stays legible
 SHORT_LABELS = {"fat_percent": ("fat", "%", 1), "hip_waist_ratio": ("hwr", "", 2), "stature_cm": ("", "cm", 1)}
 
 
 def add_arguments(p):
-    p.add_argument("file", metavar="FILE", help="rigged asset, variant asset or correspondence set (USD)")
+    from ..samples import input_path
+
+    p.add_argument("file", metavar="FILE", type=input_path, help="rigged asset, variant asset or correspondence set (USD)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", metavar="NAME", help="one body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim to draw")
@@ -152,9 +154,10 @@ def _rigged_bodies(stage, path, args):
         raise InputError(f"{path}: {root.GetPath()} has no variant {args.variant!r} in {args.variant_set!r} "
                          f"(variants: {', '.join(names)})")
     if names and not args.variant:
-        # USD keeps variants in name order; the file's selection (modify's `original`) leads.
+        # In the order they were made (usdBody:variantOrder, `original` first); else the selection leads.
         selected = root.GetVariantSets().GetVariantSet(args.variant_set).GetVariantSelection()
-        names = sorted(names, key=lambda n: (n != selected, n))
+        if not root.GetAttribute("usdBody:variantOrder"):
+            names = sorted(names, key=lambda n: (n != selected, n))
     chosen = [args.variant] if args.variant else (names or [None])
     param_attr = root.GetAttribute("usdBody:parameterNames")
     params = [str(p) for p in param_attr.Get()] if param_attr and param_attr.HasAuthoredValue() else []
@@ -188,8 +191,13 @@ def _rigged_bodies(stage, path, args):
         elif not (np.array_equal(topology[0], t.face_vertex_counts)
                   and np.array_equal(topology[1], t.face_vertex_indices)):
             raise InputError(f"{path}: variant {v!r} has faces that differ from variant {chosen[0]!r}")
+        drawn = None
+        if args.joints:
+            # An unweighted joint (MakeHuman's Root, at the floor) deforms nothing: no dot, no bone to it.
+            drawn = np.zeros(t.n_joints, dtype=bool)
+            drawn[np.unique(t.joint_indices[t.joint_weights > 0])] = True
         out.append(PreviewBody(label, pts, joints if args.joints else None,
-                               t.rig.parents if args.joints else None))
+                               t.rig.parents if args.joints else None, drawn))
     return out, topology, []
 
 
@@ -224,6 +232,8 @@ def run(args) -> int:
     views = ("front", "side") if args.view == "both" else (args.view,)
     image = render_views(bodies, counts, indices, views=views, pixels_per_metre=args.pixels_per_metre)
     write_png(out, image)
-    print(f"{out}: {len(bodies)} bodies x {len(views)} views, {image.shape[1]} x {image.shape[0]} px "
+    from ..report import plural
+
+    print(f"{out}: {plural(len(bodies), 'body')} x {plural(len(views), 'view')}, {image.shape[1]} x {image.shape[0]} px "
           f"({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -10,21 +10,26 @@ by the template's joint regressor (or the skinning fit) with the template's orie
 scale, and the skin weights carried over (the rebinding of the paper's Appendix A).
 
 example:
-  usdbody rig sample_assets/examples_female.usdc --body female_007 \\
-      --template sample_assets/template.usda --out female_007.usda"""
+  usdbody rig examples_female --body female_007 --template template --out female_007.usda"""
 
 
 def add_arguments(p):
-    p.add_argument("body", metavar="BODY", help="correspondence set, USD asset, OBJ or PLY")
+    from ..samples import input_path
+
+    p.add_argument("body", metavar="BODY", type=input_path, help="correspondence set, USD asset, OBJ or PLY")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--body", dest="body_name", metavar="NAME", help="the body of a correspondence set")
     g.add_argument("--prim", metavar="PATH", help="the SkelRoot prim of a USD asset")
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    p.add_argument("--template", required=True, metavar="T", type=input_path,
+                   help="template asset (or the sample name template)")
     p.add_argument("--sex", choices=("female", "male"), help="the body's sex, when the file does not record it")
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY input: metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--mesh-up", choices=("y", "z"), default="y", help="OBJ/PLY input: the file's up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def rig_loaded(template, loaded, name=None):
@@ -65,6 +70,14 @@ def run(args) -> int:
     err = np.abs(skin_pose(rigged, rigged.rig.rest_transforms) - bodies[0].points).max()
     skel_io.write_template(rigged, out)
     moved = np.linalg.norm(rigged.rig.bind_positions - template.rig.bind_positions, axis=1)
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("rig", out=str(out), name=rigged.name, sex=bodies[0].sex, source_body=bodies[0].name,
+                   joints=rigged.n_joints, vertices=rigged.n_vertices, joints_by=rigged.info["joints"],
+                   joint_moved_mean_m=float(moved.mean()), joint_moved_max_m=float(moved.max()),
+                   rest_skinning_error_m=float(err))
+        return 0
     print(f"{out}: {rigged.name} rigged ({rigged.n_joints} joints, joints by {rigged.info['joints']}); "
           f"joints moved {moved.mean() * 1000:.1f} mm on average from the template's; "
           f"rest-pose skinning error {err:.1e} m")

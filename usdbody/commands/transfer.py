@@ -11,14 +11,17 @@ the rig's topology goes back onto the reference's. Names, sexes and provenance a
 joint centres are kept for the joints the two skeletons share, under the target's joint names.
 
 examples:
-  usdbody transfer sample_assets/examples_female.usdc --to char_template.usda --out char_female.usdc
+  usdbody transfer examples_female --to char_template.usda --out char_female.usdc
   usdbody transfer scans_on_rig.usdc --to char_template.usda --out scans_makehuman.usdc"""
 
 
 def add_arguments(p):
-    p.add_argument("set", help="correspondence set (.usdc/.usda)")
-    p.add_argument("--to", required=True, metavar="TEMPLATE", help="adopted template (with a surface map)")
-    p.add_argument("--reference", metavar="TEMPLATE",
+    from ..samples import input_path
+
+    p.add_argument("set", type=input_path, help="correspondence set (.usdc/.usda, or a sample's name)")
+    p.add_argument("--to", required=True, metavar="TEMPLATE", type=input_path,
+                   help="adopted template (with a surface map)")
+    p.add_argument("--reference", metavar="TEMPLATE", type=input_path,
                    help="to move a set back onto the reference's topology: the reference template (its faces; "
                         "default: the bundled MakeHuman template)")
     p.add_argument("--out", required=True, metavar="SET2.usdc", help="output correspondence set")
