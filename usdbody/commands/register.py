@@ -24,42 +24,48 @@ A scan that cannot be registered (not a body, a partial body, lying down, wrong 
 is reported by name while the others still complete. Then nothing is written and the exit code is
 2, unless --skip-bad writes the set without those scans.
 
-example:
-  usdbody register --template sample_assets/template.usda scans/*.ply --sex female --jobs 2 \\
-      --out registered.usdc
+examples:
+  usdbody register --template template scan_anna --out anna.usdc
+  usdbody register --template template.usda scans/*.ply --sex female --jobs 2 --out registered.usdc
   usdbody register --template T scan_cm.obj --mesh-scale 0.01 --mesh-up Z --json --out one.usdc"""
 
 
 def add_arguments(p):
-    p.add_argument("scans", nargs="+", metavar="SCAN", help="OBJ, PLY or USD scans")
-    p.add_argument("--template", required=True, metavar="T", help="template asset")
+    from ..jsonout import add_json_argument
+    from ..samples import input_path
+
+    p.add_argument("scans", nargs="+", type=input_path, metavar="SCAN",
+                   help="OBJ, PLY or USD scans (or the sample name scan_anna)")
+    p.add_argument("--template", required=True, type=input_path, metavar="T",
+                   help="template asset (or the sample name template)")
     p.add_argument("--sex", choices=("female", "male"), default="female",
                    help="sex of every scanned body, and of the default prior (default female)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--examples", metavar="SET", help="correspondence set for the shape prior "
-                                                     "(default: the bundled sample set of --sex)")
-    g.add_argument("--model", metavar="MODEL", help="use the bodies a fitted model was made from as the prior")
+    g.add_argument("--examples", type=input_path, metavar="SET", help="correspondence set for the shape prior "
+                                                                       "(default: the sample set of --sex)")
+    g.add_argument("--model", type=input_path, metavar="MODEL",
+                   help="use the bodies a fitted model was made from as the prior")
     p.add_argument("--components", type=int, default=40, metavar="K", help="shape prior components (default 40)")
     p.add_argument("--mesh-scale", type=float, default=1.0, metavar="S",
                    help="OBJ/PLY: metres per file unit (default 1; 0.01 for cm, 0.001 for mm)")
     p.add_argument("--mesh-up", type=str.lower, choices=("y", "z"), default="y",
                    help="OBJ/PLY: the file's up axis (default Y)")
-    p.add_argument("--landmarks", metavar="FILE",
+    p.add_argument("--landmarks", type=input_path, metavar="FILE",
                    help="JSON landmarks in the scan files' coordinates: {name: [x, y, z]} for one scan or "
                         "{scan stem: {name: [x, y, z]}}; names: head_top hand_l hand_r toe_l toe_r crotch")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
     p.add_argument("--skip-bad", action="store_true",
                    help="write the set without the scans that fail (default: write nothing)")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
-    p.add_argument("--json", action="store_true", help="print a JSON report of every scan to stdout")
+    add_json_argument(p)
     p.add_argument("--out", required=True, metavar="SET", help="output correspondence set .usda/.usdc")
 
 
 def bundled_examples(sex: str):
-    """The sample set shipped with the repository for ``sex`` (a Path that may not exist)."""
-    from pathlib import Path
+    """The bundled sample set of ``sex`` (InputError when the samples are not installed)."""
+    from ..samples import sample_path
 
-    return Path(__file__).resolve().parent.parent.parent / "sample_assets" / f"examples_{sex}.usdc"
+    return sample_path(f"examples_{sex}")
 
 
 def load_prior(template, args):
@@ -77,7 +83,9 @@ def load_prior(template, args):
         model.check_template(template, args.model)
         points = np.stack([model.decode(template, c).points for c in np.asarray(model.coefficients_)])
         return fit_prior(points, args.components, source=f"model {args.model}")
-    path = args.examples or bundled_examples(args.sex)
+    from pathlib import Path
+
+    path = Path(args.examples) if args.examples else bundled_examples(args.sex)
     if not args.examples and not path.is_file():
         raise InputError(f"no --examples given and the bundled sample set {path} is missing; "
                          f"pass --examples SET or --model MODEL")
@@ -86,12 +94,11 @@ def load_prior(template, args):
     if len(keep) < 2:
         raise InputError(f"{path}: has {len(keep)} {args.sex} bodies; the shape prior needs at least 2 "
                          f"(pass --examples with bodies of that sex)")
-    return fit_prior(bodies.points[keep], args.components, source=f"examples {path.name if hasattr(path, 'name') else path}"
+    return fit_prior(bodies.points[keep], args.components, source=f"examples {path.name}"
                      f" ({len(keep)} {args.sex} bodies)")
 
 
 def run(args) -> int:
-    import json
     import sys
     import warnings
     from pathlib import Path
@@ -100,6 +107,7 @@ def run(args) -> int:
 
     from ..atomic import refuse_overwriting_inputs
     from ..errors import InputError, ParameterError, UsdBodyError
+    from ..jsonout import print_json
     from ..registration import RegistrationSettings
     from ..registration.batch import Job, register_many
     from ..registration.landmarks import landmark_pairs, read_landmark_file
@@ -187,7 +195,7 @@ def run(args) -> int:
         report.append({"name": name, "ok": False, "error": msg})
     if failures and (not args.skip_bad or not ok_names):
         if args.json:
-            print(json.dumps({"written": None, "scans": report}, indent=2, sort_keys=True))
+            print_json("register", written=None, scans=report)
         if len(args.scans) == 1:
             raise InputError(next(iter(failures.values())))
         bad = ", ".join(sorted(failures))
@@ -199,7 +207,7 @@ def run(args) -> int:
                      provenance=provenance)
     examples_io.write_examples(template, bodies, out)
     if args.json:
-        print(json.dumps({"written": str(out), "scans": report}, indent=2, sort_keys=True))
+        print_json("register", written=str(out), scans=report)
     else:
         for p in provenance:
             q = p["quality"]

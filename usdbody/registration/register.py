@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..meshfiles import fan_triangles
 from . import checks
-from .alignment import candidate_placements
-from .posing import Skinning
-from .prior import ShapePrior
+from .alignment import candidate_placements, heading_rotation
+from .posing import Skinning, rotation_vector
+from .prior import ShapePrior, features
 from .refine import graph_laplacian, refine
 from .statfit import FitSettings, FitState, StatisticalFit, symmetric_distance
 from .surface import Surface
@@ -115,8 +116,6 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
         checks.check_upright(scan_points, where, mesh_up)
         checks.check_units(scan_points, where, mesh_scale)
         checks.check_footprint(scan_points, where)
-    from ..meshfiles import fan_triangles
-
     tris = fan_triangles(template.face_vertex_counts, template.face_vertex_indices)
     skin = Skinning.from_template(template)
     scan = Surface(scan_points, scan_triangles)
@@ -126,11 +125,8 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     n = template.n_vertices
     coarse_vertices = np.sort(rng.choice(n, size=min(settings.coarse_vertices, n), replace=False))
     m = skin.n_joints
-    k = prior.n_components
     area_w = np.zeros(len(scan.points))
     np.add.at(area_w, scan.triangles.ravel(), np.repeat(scan.face_areas / 3, 3))
-
-    from .prior import features
 
     # A starting shape of the scan's stature and depth (prior.init), placed by floor and footprint.
     c0 = np.clip(prior.initial_coefficients(features(scan.points[rows])), -3 * prior.sd, 3 * prior.sd)
@@ -168,11 +164,15 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
     # Back to the model frame, then unposed through each vertex's blend.
     posed_model = (refined - best.translation) @ best.rotation
     rest = skin.unpose(posed_model, ev["a"], ev["b"])
+    # Shape and translation trade during the fit (the examples' own origins vary with their shape), so
+    # place the body where the prior puts a body of its shape: remove the translation that the prior's
+    # components do not explain.
+    shift = prior_offset(prior, rest)
+    rest = rest - shift
+    best.translation = best.translation + best.rotation @ shift
     quality = measure_quality(refined, scan, rows)
     if check:
         checks.check_fit(where, quality.scan_share, quality.coverage, quality.scan_mean)
-    from .posing import rotation_vector
-
     fwd = best.rotation @ np.array([0.0, 0.0, 1.0])
     heading = float(np.degrees(np.arctan2(fwd[0], fwd[2])))
     return Registration(points=rest, posed=refined, placement=_placement_matrix(best.rotation, best.translation),
@@ -180,6 +180,18 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
                         heading_deg=heading, candidates=tuple(float(s) for s in scores),
                         history=tuple(best.history),
                         posed_joints=tuple((int(j), template.rig.joint_names[j]) for j in skin.posed))
+
+
+def prior_offset(prior: ShapePrior, points: np.ndarray) -> np.ndarray:
+    """(3,) the translation in ``points - prior.mean`` that the prior's components leave unexplained.
+
+    Least squares of the offset on [components, translation]; the translation part is returned.
+    """
+    k = prior.n_components
+    n = points.shape[0]
+    design = np.concatenate([prior.basis.reshape(k, -1).T, np.tile(np.eye(3), (n, 1))], axis=1)  # (3n, K + 3)
+    coef, *_ = np.linalg.lstsq(design, (points - prior.mean).ravel(), rcond=None)
+    return coef[k:]
 
 
 def measure_quality(body: np.ndarray, scan: Surface, scan_rows: np.ndarray) -> Quality:
@@ -203,7 +215,5 @@ def _kabsch(model: np.ndarray, target: np.ndarray) -> tuple:
     num = np.sum(a[:, 0] * b[:, 2] - a[:, 2] * b[:, 0])
     den = np.sum(a[:, 0] * b[:, 0] + a[:, 2] * b[:, 2])
     phi = np.arctan2(num, den)  # rotation angle taking a's angles to b's
-    from .alignment import heading_rotation
-
     r = heading_rotation(-phi)
     return r, tc - r @ mc
