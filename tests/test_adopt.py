@@ -163,7 +163,10 @@ def test_the_pipeline_runs_on_the_adopted_rig(adopted, tmp_path, capsys):
 def test_transfer_back_and_refusals(adopted, tmp_path, capsys):
     tpl, women = adopted
     back = tmp_path / "back.usdc"
-    assert main(["transfer", str(women), "--to", str(tpl), "--out", str(back)]) == 0
+    capsys.readouterr()
+    assert main(["transfer", str(women), "--to", str(tpl), "--json", "--out", str(back)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["schema"] == "usdbody.transfer/1" and doc["direction"] == "to_reference" and doc["vertices"] == 13380
     from usdbody.usdio.examples import read_examples
 
     orig = read_examples(SAMPLE / "examples_female.usdc")
@@ -257,6 +260,7 @@ def test_a_rig_unlike_the_reference_is_registered_through_the_shape_prior(tmp_pa
     out = tmp_path / "held_template.usda"
     assert main(["adopt-template", str(tmp_path / "held.usda"), "--sex", "male", "--json", "--out", str(out)]) == 0
     rep = json.loads(capsys.readouterr().out)
+    assert rep["schema"] == "usdbody.adopt-template/1"
     assert rep["registration"].startswith("scan registration") and rep["matched_joints"] == 53
     maps = read_surface_maps(out)
     slide = np.linalg.norm(maps.from_reference(reference.points) - reference.points, axis=1)

@@ -44,7 +44,9 @@ def add_arguments(p):
     p.add_argument("--components", type=int, default=40, metavar="K", help="shape prior components (default 40)")
     p.add_argument("--sex", choices=("female", "male"), help="the rig's sex (recorded on the template)")
     p.add_argument("--name", metavar="NAME", help="the template's prim name (default: from the rig's file name)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
     p.add_argument("--out", required=True, metavar="TEMPLATE.usda", help="output template (.usda/.usdc)")
 
 
@@ -83,7 +85,6 @@ def prior_loader(reference, paths, components, explicit: bool):
 
 
 def run(args) -> int:
-    import json
     from pathlib import Path
 
     from ..adopt.adopt import adopt
@@ -113,9 +114,19 @@ def run(args) -> int:
     write_adopted(adopted, out)
     rep = adopted.report
     if args.json:
-        print(json.dumps({"out": str(out), "name": name, **rep, "joint_matches": adopted.matches}, indent=2))
+        from ..jsonout import print_json
+
+        print_json("adopt-template", out=str(out), name=name, vertices=rep["vertices"], joints=rep["joints"],
+                   matched_joints=rep["matched_joints"], joint_matches=adopted.matches,
+                   registration=rep["registration"], scale=rep["scale"],
+                   surface_distance_mean_m=rep["surface_distance_mm"]["mean"] / 1e3,
+                   surface_distance_max_m=rep["surface_distance_mm"]["max"] / 1e3,
+                   rest_joint_offset_mean_m=rep["rest_joint_offset_mm"]["mean"] / 1e3,
+                   rest_joint_offset_max_m=rep["rest_joint_offset_mm"]["max"] / 1e3)
         return 0
-    print(f"{out}: {name} adopted from {args.rig} ({rep['vertices']} vertices, {rep['joints']} joints, "
+    from ..report import plural
+
+    print(f"{out}: {name} adopted from {args.rig} ({rep['vertices']} vertices, {plural(rep['joints'], 'joint')}, "
           f"{rep['matched_joints']} matched to {ref_path.name}'s); reference on the rig's surface within "
           f"{rep['surface_distance_mm']['mean']:.2f} mm on average (by {rep['registration']}); regressed joints {rep['rest_joint_offset_mm']['mean']:.1f} mm from the rig's on average")
     return 0

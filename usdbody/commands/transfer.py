@@ -25,6 +25,9 @@ def add_arguments(p):
                    help="to move a set back onto the reference's topology: the reference template (its faces; "
                         "default: the bundled MakeHuman template)")
     p.add_argument("--out", required=True, metavar="SET2.usdc", help="output correspondence set")
+    from ..jsonout import add_json_argument
+
+    add_json_argument(p)
 
 
 def run(args) -> int:
@@ -56,6 +59,15 @@ def run(args) -> int:
     moved, faces_from, names, direction = transfer_set(bodies, counts, indices, joint_names, target, maps, ref,
                                                        what=str(args.set))
     examples_io.write_examples(faces_from, moved, out, joint_names=names)
-    print(f"{out}: {len(moved)} bodies moved {direction} ({moved.points.shape[1]} vertices"
-          f"{', reference joints for ' + str(len(names)) + ' joints' if names else ''})")
+    if args.json:
+        from ..jsonout import print_json
+
+        print_json("transfer", out=str(out), bodies=len(moved), vertices=int(moved.points.shape[1]),
+                   direction="to_reference" if faces_from is ref else "from_reference",
+                   reference_joints=list(names))
+        return 0
+    from ..report import plural
+
+    print(f"{out}: {plural(len(moved), 'body')} moved {direction} ({moved.points.shape[1]} vertices"
+          f"{', reference joints for ' + plural(len(names), 'joint') if names else ''})")
     return 0
