@@ -10,7 +10,7 @@ import pytest
 
 from usdbody.adopt.carry import surface_regressor
 from usdbody.adopt.register import part_labels
-from usdbody.adopt.surface import SurfaceMap, closest_points, triangulate
+from usdbody.adopt.surface import closest_points, triangulate
 from usdbody.anthropometry import Landmarks, measure, template_landmarks
 from usdbody.cli import main
 from usdbody.usdio import skel as skel_io

@@ -32,7 +32,7 @@ STIFFNESS = (30.0, 10.0, 3.0, 1.0)  # Laplacian weights of the deformation round
 TRIM_ROUNDS = 4  # rounds of the trimmed similarity fit
 TRIM_KEEP = 0.6  # share of the closest pairs each round fits
 
-__all__ = ["similarity", "refine_similarity", "part_labels", "pose_problem", "register_surface", "Registration"]
+__all__ = ["similarity", "refine_similarity", "part_labels", "pose_problem", "extremities", "Registration"]
 
 
 def similarity(ref_points, rig_points):
