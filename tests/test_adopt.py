@@ -326,3 +326,17 @@ def test_the_pose_check_passes_bodies_unlike_the_reference_and_refuses_turned_li
     p[leg] = (p[leg] - hip) @ rz.T + hip
     why = problem(p)
     assert why is not None and "right leg" in why and "arm" not in why
+
+
+def test_a_3k_vertex_rig_measures_like_its_source(reference):
+    """The same Blender rig decimated to 2,945 vertices (tools/make_blender_rig.py --ratio 0.22)."""
+    from usdbody.adopt.adopt import adopt
+
+    rig = skel_io.read_template(RIG.with_name("char_rig_3k.usdc"))
+    a = adopt(rig, reference, sex="female")
+    t = a.template
+    m = measure(t.points, t.face_vertex_counts, t.face_vertex_indices, "female", template_landmarks(t)).as_records()[0]
+    m0 = measure(reference.points, reference.face_vertex_counts, reference.face_vertex_indices, "female").as_records()[0]
+    for k, tol in (("stature_cm", 0.5), ("waist_cm", 2), ("hip_cm", 2), ("neck_cm", 4), ("chest_cm", 2),
+                   ("abdomen_cm", 2), ("thigh_cm", 2), ("upper_arm_cm", 2), ("calf_cm", 2)):
+        assert abs(m[k] - m0[k]) <= tol / 100 * m0[k], (k, m[k], m0[k])

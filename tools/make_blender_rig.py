@@ -11,6 +11,7 @@ pins numpy 1.26, which usdbody's environment must not get):
 
     python3.11 -m venv .venv-blender && .venv-blender/bin/pip install bpy==5.0.1
     .venv-blender/bin/python tools/make_blender_rig.py
+    .venv-blender/bin/python tools/make_blender_rig.py --ratio 0.22 --out tests/fixtures/rig/char_rig_3k.usdc
 
 With ``--check FILE...`` it instead imports usdbody outputs (variant assets flattened by
 export-variant) and prints, per file, the armature's bone names and the mesh's vertex count, which is
@@ -35,7 +36,7 @@ def _objects(bpy):
     return arm, mesh
 
 
-def make_rig(out: Path) -> Path:
+def make_rig(out: Path, ratio: float = DECIMATE_RATIO) -> Path:
     import bpy
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -51,7 +52,7 @@ def make_rig(out: Path) -> Path:
     bpy.context.view_layer.objects.active = mesh
     dec = mesh.modifiers.new("decimate", "DECIMATE")
     dec.decimate_type = "COLLAPSE"
-    dec.ratio = DECIMATE_RATIO
+    dec.ratio = ratio
     bpy.ops.object.modifier_apply(modifier=dec.name)
     for b in arm.data.bones:
         b.name = PREFIX + b.name
@@ -85,6 +86,8 @@ def check(paths) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(REPO / "tests" / "fixtures" / "rig" / "char_rig.usdc"), help="output file")
+    ap.add_argument("--ratio", type=float, default=DECIMATE_RATIO,
+                    help=f"decimation ratio (default {DECIMATE_RATIO}: 7,359 vertices; 0.22: 2,945 vertices)")
     ap.add_argument("--check", nargs="+", metavar="FILE", help="import these files and report bones and vertices")
     args = ap.parse_args(argv)
     try:
@@ -94,7 +97,7 @@ def main(argv=None) -> int:
     if args.check:
         check(args.check)
     else:
-        make_rig(Path(args.out))
+        make_rig(Path(args.out), args.ratio)
     return 0
 
 

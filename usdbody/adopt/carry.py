@@ -34,14 +34,16 @@ def carry_landmarks(lm: Landmarks, to_ref: SurfaceMap, from_ref: SurfaceMap, inf
     to_ref : reference vertices as points on the rig's surface (n_ref -> rig barycentrics);
     from_ref : rig vertices as points on the reference's surface (n_rig -> reference barycentrics).
     Every vertex set becomes the weighted set whose weighted mean is the reference set's mean; a
-    region keeps the rig vertices whose reference point lies mostly (barycentric weight > 1/2) in it.
+    region keeps the rig vertices whose reference point lies on a triangle touching it (any corner in
+    it). A majority rule instead drops, on a coarse rig (3k vertices), the polygons along a region's
+    edge, and the chest's tape then runs into that gap under the arm.
     """
     n_rig = from_ref.target_vertices
     regions = {}
     for name, idx in lm.regions.items():
         member = np.zeros(lm.n_vertices)
         member[idx] = 1.0
-        regions[name] = np.nonzero(np.einsum("tk,tk->t", from_ref.weights, member[from_ref.indices]) > 0.5)[0]
+        regions[name] = np.nonzero(np.einsum("tk,tk->t", from_ref.weights, member[from_ref.indices]) > 0)[0]
     girths = {}
     for name, g in lm.girths.items():
         sets, weights = {}, {}
