@@ -340,3 +340,16 @@ def test_a_3k_vertex_rig_measures_like_its_source(reference):
     for k, tol in (("stature_cm", 0.5), ("waist_cm", 2), ("hip_cm", 2), ("neck_cm", 4), ("chest_cm", 2),
                    ("abdomen_cm", 2), ("thigh_cm", 2), ("upper_arm_cm", 2), ("calf_cm", 2)):
         assert abs(m[k] - m0[k]) <= tol / 100 * m0[k], (k, m[k], m0[k])
+
+
+@pytest.mark.slow
+def test_demo_runs_on_the_adopted_rig(adopted, tmp_path, capsys):
+    """The whole demo on the studio rig (about 30 s): every output has the rig's joints and vertices."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--template", str(adopted[0]), "--out", str(out)]) == 0
+    shapes = sorted(out.glob("*_shapes.usda"))
+    assert len(shapes) == 2 and (out / "examples_female_on_template.usdc").is_file()
+    from usdbody.usdio.bodies import load_bodies
+
+    for b in load_bodies(str(shapes[0]), all_variants=True):
+        assert b.points.shape == (7359, 3) and b.rigged.rig.joint_names[1] == "char_pelvis"
