@@ -353,3 +353,26 @@ def test_demo_runs_on_the_adopted_rig(adopted, tmp_path, capsys):
 
     for b in load_bodies(str(shapes[0]), all_variants=True):
         assert b.points.shape == (7359, 3) and b.rigged.rig.joint_names[1] == "char_pelvis"
+
+
+def test_a_joint_map_pairs_a_joint_the_positions_do_not(rig_in, reference):
+    """A studio knee placed 5 cm from MakeHuman's: by position it is nobody's and keeps its own place;
+    through --joint-map it lands where MakeHuman's calf_l would, on any body."""
+    from usdbody.adopt.adopt import adopt
+    from usdbody.types import Rig
+
+    j = rig_in.rig.joint_names.index("char_calf_l")
+    bind = rig_in.rig.bind_transforms.copy()
+    bind[j, 3, :3] += [0.0, 0.0, 0.05]
+    moved = rig_in.replace(rig=Rig(rig_in.rig.joint_paths, rig_in.rig.parents, bind, rig_in.rig.rest_transforms))
+    by_position = adopt(moved, reference)
+    assert "char_calf_l" not in by_position.matches and len(by_position.matches) == 52
+    reg = by_position.template.joint_regressor
+    assert np.linalg.norm(reg(moved.points)[j] - bind[j, 3, :3]) < 1e-9
+    mapped = adopt(moved, reference, joint_map={"char_calf_l": "calf_l"})
+    assert mapped.matches["char_calf_l"] == "calf_l"
+    k = reference.rig.joint_names.index("calf_l")
+    body = reference.points * [1.05, 1.0, 0.95]  # another body, mapped onto the rig
+    on_rig = mapped.from_reference(body)
+    got = mapped.template.joint_regressor(on_rig)[j]
+    assert np.linalg.norm(got - reference.joint_regressor(body)[k]) < 2e-3
