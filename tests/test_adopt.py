@@ -206,16 +206,16 @@ def test_bad_rigs_are_refused(tmp_path, capsys, reference):
     rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
     pts = reference.points.copy()
     pts[arm] = (pts[arm] - shoulder) @ rz.T + shoulder
-    skel_io.write_template(reference.replace(points=pts, joint_regressor=None), tmp_path / "raised.usda")
-    err = _refused(capsys, [str(tmp_path / "raised.usda")], out, "left arm", "dress pose")
+    skel_io.write_template(reference.replace(points=pts, joint_regressor=None), tmp_path / "raised.usdc")
+    err = _refused(capsys, [str(tmp_path / "raised.usdc")], out, "left arm", "dress pose")
     assert "right arm" not in err and "leg" not in err
     # Not a body: a standing column of the template's height.
     col = reference.points.copy()
     h = (col[:, 1] - col[:, 1].min()) / np.ptp(col[:, 1])
     ang = np.arctan2(col[:, 2], col[:, 0])
     col[:, 0], col[:, 2] = 0.25 * np.cos(ang) * (0.5 + h), 0.25 * np.sin(ang) * (0.5 + h)
-    skel_io.write_template(reference.replace(points=col, joint_regressor=None), tmp_path / "column.usda")
-    _refused(capsys, [str(tmp_path / "column.usda"), "--sex", "female"], out, "column.usda")
+    skel_io.write_template(reference.replace(points=col, joint_regressor=None), tmp_path / "column.usdc")
+    _refused(capsys, [str(tmp_path / "column.usdc"), "--sex", "female"], out, "column.usdc")
     # A joint map naming a joint the rig does not have.
     jm = tmp_path / "map.txt"
     jm.write_text("char_pelvis pelvis\nchar_tail pelvis\n")
