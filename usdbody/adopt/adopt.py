@@ -10,7 +10,7 @@ import numpy as np
 from ..anthropometry import LANDMARKS_INFO_KEY, template_landmarks
 from ..errors import InputError
 from ..types import SEXES, Template, topology_checksum
-from .carry import carry_landmarks, carry_regressor, match_joints
+from .carry import carry_landmarks, carry_regressor, match_joints, refine_regressor
 from .register import Registration
 from .surface import SurfaceMap, triangulate
 
@@ -41,13 +41,15 @@ class Adopted:
 
 
 def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=None, what="rig",
-          reference_name="reference", prior=None) -> Adopted:
+          reference_name="reference", prior=None, bodies=None) -> Adopted:
     """Adopt ``rig`` (read by usdio in metres, Y up, at rest) as a template, through ``reference``.
 
     joint_map : {rig joint leaf: reference joint leaf or None} (read_joint_map), or None
     sex : "female", "male" or None (recorded in info)
     prior : usdbody.registration.ShapePrior in the reference's topology, for rigs whose rest shape
         differs from the reference's (adopt.register); None
+    bodies : (b, n_ref, 3) example bodies in the reference's topology, or None: matched joints'
+        regressor rows are refined on them (carry.refine_regressor)
     """
     if rig.n_vertices < MIN_VERTICES:
         raise InputError(f"{what}: has {rig.n_vertices} vertices; expected a body mesh of {MIN_VERTICES} or more")
@@ -74,6 +76,8 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
     matches = match_joints(rig.rig.bind_positions, rig.rig.joint_names, ref_joints, reference.rig.joint_names,
                            joint_map)
     regressor = carry_regressor(reference.joint_regressor, matches, to_ref, rig.points, rig.rig.bind_positions)
+    if bodies is not None and reference.joint_regressor is not None and len(bodies) and matches:
+        regressor = refine_regressor(regressor, matches, from_ref, reference.joint_regressor, bodies)
     names = {rig.rig.joint_names[a]: reference.rig.joint_names[b] for a, b in matches.items()}
     info = dict(rig.info)
     info.update({
@@ -90,6 +94,7 @@ def adopt(rig: Template, reference: Template, *, joint_map=None, sex=None, name=
     moved = np.linalg.norm(regressor(rig.points) - rig.rig.bind_positions, axis=1)
     report = {
         "vertices": rig.n_vertices, "joints": rig.n_joints, "matched_joints": len(matches),
+        "refined_on_bodies": 0 if bodies is None else len(bodies),
         "registration_rounds": reg.rounds_, "registration": reg.method_, "scale": reg.scale_,
         "surface_distance_mm": {"mean": 1e3 * float(reg.distance_.mean()),
                                 "max": 1e3 * float(reg.distance_.max())},

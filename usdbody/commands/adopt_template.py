@@ -12,8 +12,9 @@ The reference's surface is registered onto the rig's rest shape. Then the new te
   - the reference's measuring landmarks, as weighted vertex sets on the rig's surface, so every
     measurement (stature, girths, fat %%) means the same on it;
   - a joint regressor for the rig's own joints: a rig joint that matches a reference joint (by
-    position, within 3 cm, or through --joint-map) lands where the reference's would; any other
-    follows from the surface around it;
+    position, within 3 cm, or through --joint-map) lands where the reference's would (its regressor
+    is the reference's, read through the surface map and refined on the --examples bodies mapped
+    onto the rig); any other follows from the surface around it;
   - the two surface maps (reference -> rig, rig -> reference), which `usdbody transfer` uses to move
     correspondence sets between the topologies.
 The rig's points, faces, UVs, joint names, hierarchy and skin weights are kept as they are. The
@@ -38,8 +39,8 @@ def add_arguments(p):
                         "(default: the bundled MakeHuman template, the sample 'template')")
     p.add_argument("--joint-map", metavar="FILE", help="rig joint -> reference joint pairs (JSON or text)")
     p.add_argument("--examples", metavar="SET", action="append", type=input_path,
-                   help="correspondence set in the reference's topology for the shape prior that registers a "
-                        "rig unlike the reference (repeatable; default: examples_female.usdc and examples_male.usdc "
+                   help="correspondence set in the reference's topology: its bodies refine the matched joints' "
+                        "regressor and give the shape prior that registers a rig unlike the reference (repeatable; default: examples_female.usdc and examples_male.usdc "
                         "beside the reference, when they have its topology: for the bundled one, the sample sets)")
     p.add_argument("--components", type=int, default=40, metavar="K", help="shape prior components (default 40)")
     p.add_argument("--sex", choices=("female", "male"), help="the rig's sex (recorded on the template)")
@@ -57,29 +58,32 @@ def default_reference():
     return sample_path("template")
 
 
-def prior_loader(reference, paths, components, explicit: bool):
-    """A function returning the ShapePrior of the sets at ``paths`` (None when the default sets are
-    missing or in another topology than the reference's)."""
+def example_bodies(reference, paths, explicit: bool):
+    """(b, n_ref, 3) points of the sets at ``paths`` in the reference's topology, or None when the
+    default sets (not ``explicit``) are in another topology."""
+    import numpy as np
+
+    from ..errors import TopologyError, UsdFormatError
+    from ..usdio import examples as examples_io
+
+    sets = []
+    for p in paths:
+        try:
+            sets.append(examples_io.read_examples(p, reference).points)
+        except (TopologyError, UsdFormatError):
+            if explicit:
+                raise
+            return None  # the bundled sets are not in this reference's topology
+    return np.concatenate(sets)
+
+
+def prior_loader(points, components, source: str):
+    """A function returning the ShapePrior (PCA) of ``points``, fitted only when called."""
 
     def load():
-        import numpy as np
-
-        from ..errors import TopologyError, UsdFormatError
         from ..registration import fit_prior
-        from ..usdio import examples as examples_io
 
-        sets = []
-        for p in paths:
-            try:
-                sets.append(examples_io.read_examples(p, reference).points)
-            except (TopologyError, UsdFormatError):
-                if explicit:
-                    raise
-                return None  # the bundled sets are not in this reference's topology
-        names = ", ".join(Path(p).name for p in paths)
-        return fit_prior(np.concatenate(sets), components, source=f"PCA of {names}")
-
-    from pathlib import Path
+        return fit_prior(points, components, source=source)
 
     return load
 
@@ -108,9 +112,11 @@ def run(args) -> int:
     else:
         paths = [p for p in (ref_path.parent / "examples_female.usdc", ref_path.parent / "examples_male.usdc")
                  if p.is_file()]
-    prior = prior_loader(reference, paths, args.components, bool(args.examples)) if paths else None
+    bodies = example_bodies(reference, paths, bool(args.examples)) if paths else None
+    prior = None if bodies is None else prior_loader(
+        bodies, args.components, "PCA of " + ", ".join(Path(p).name for p in paths))
     adopted = adopt(rig, reference, joint_map=joint_map, sex=args.sex, name=name, what=str(args.rig),
-                    reference_name=str(ref_path), prior=prior)
+                    reference_name=str(ref_path), prior=prior, bodies=bodies)
     write_adopted(adopted, out)
     rep = adopted.report
     if args.json:
