@@ -1,4 +1,4 @@
-"""Times adopt-template's library steps on the Blender studio rig (targets: adopt 5 s, transfer of
+"""Times adopt-template's library steps on the Blender studio rig (targets: adopt 8 s, transfer of
 60 bodies 0.5 s, measuring 60 bodies on the rig's topology 2 s). Plain script.
 
 Rig: tests/fixtures/rig/char_rig.usdc (7,359 vertices, 53 joints); reference: the sample template.
@@ -8,6 +8,8 @@ Run: python benchmarks/bench_adopt.py [--repeat 3]
 from __future__ import annotations
 
 import argparse
+
+import numpy as np
 
 from _common import ROOT, SAMPLE, best_of, report
 
@@ -24,12 +26,14 @@ def main(argv=None) -> int:
     rig = skel_io.read_template(ROOT / "tests" / "fixtures" / "rig" / "char_rig.usdc")
     ref = skel_io.read_template(SAMPLE / "template.usda")
     women = read_examples(SAMPLE / "examples_female.usdc")
+    bodies = np.concatenate([women.points, read_examples(SAMPLE / "examples_male.usdc").points])
     result = {}
 
     def run_adopt():
-        result["a"] = adopt(rig, ref, sex="female")
+        result["a"] = adopt(rig, ref, sex="female", bodies=bodies)
 
-    report("adopt (registration, maps, landmarks, regressor)", best_of(run_adopt, args.repeat), 5.0)
+    report("adopt (registration, maps, landmarks, regressor refined on 120 bodies)", best_of(run_adopt, args.repeat),
+           8.0)
     a = result["a"]
     report(f"transfer {len(women)} bodies onto the rig", best_of(lambda: a.from_reference(women.points), args.repeat),
            0.5)
