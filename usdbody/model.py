@@ -14,11 +14,14 @@ from .calibration import CalibrationResult, calibrate, parse_constraints
 from .errors import ParameterError, SkeletonMismatchError, TopologyError
 from .guards import REFUSE_SDS, ExtrapolationWarning, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
+from .personal import DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, cross_validate, fit_person_terms
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
 from .types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 EXTRAPOLATION_SDS = REFUSE_SDS
+METHODS = ("person", "linear")
+LENGTH_PARAMETERS = ("stature_cm",)  # the parameters that may move the joints in the person model
 
 
 def unit_of(name: str) -> str:
@@ -67,15 +70,30 @@ class BodyShapeModel:
     calibration_bounds : (lo, hi) to keep the weights in a range, or None.
     prune_alpha : set slopes with p above this to 0, or None.
     groups : PCA groups (default: the paper's nine).
+    method : "person" (the default) or "linear" (the paper's model: every PCA coefficient linear in
+        every parameter). The person model (:mod:`usdbody.personal`) differs in two ways. The
+        joints' translations follow ``joint_params`` alone: fat % and hip/waist change soft tissue,
+        and in a sample of different people they correlate with joint placement only through
+        other traits (a belly from a local shape moves the regressor's spine joints), which one
+        person gaining weight does not have. And the slopes depend on the person through
+        parameter x identity interactions whose rank is chosen by k-fold cross-validation (0 when
+        they do not pay).
+    joint_params : parameters that drive the joint translations in the person model (default: the
+        length parameters among ``parameters``, i.e. stature; all when there is none).
+    ranks, folds : identity ranks tried and folds of the cross-validation.
 
     Learned attributes: ``template_checksum_``, ``topology_checksum_``, ``body_names_``, ``sexes_``,
     ``measurements_`` {field: (n,)}, ``pca_``, ``coefficients_`` (n, K), ``calibration_``,
-    ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``.
+    ``weights_`` (n,), ``regression_``, ``parameters_`` (ParameterInfo per parameter), ``landmarks_``,
+    ``selection_`` (CVResult), ``method_`` ("person" or "linear"), ``person_`` (PersonTerms of the
+    chosen rank, None for linear), ``joint_params_`` (tuple). ``regression_`` is always the paper's
+    full linear fit (the report's tables); ``person_.fit`` holds the person model's terms.
     """
 
     def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
                  max_components: int | None = 25, calibration=None,
-                 calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS):
+                 calibration_bounds=None, prune_alpha: float | None = None, groups=DEFAULT_GROUPS,
+                 method: str = "person", joint_params=None, ranks=DEFAULT_RANKS, folds: int = DEFAULT_FOLDS):
         self.parameters = tuple(parameters) if not isinstance(parameters, str) else (parameters,)
         self.variance = variance
         self.max_components = max_components
@@ -83,6 +101,10 @@ class BodyShapeModel:
         self.calibration_bounds = calibration_bounds
         self.prune_alpha = prune_alpha
         self.groups = groups
+        self.method = method
+        self.joint_params = None if joint_params is None else tuple(joint_params)
+        self.ranks = tuple(ranks)
+        self.folds = folds
 
     # --- fitting ---------------------------------------------------------------------------
 
@@ -92,6 +114,17 @@ class BodyShapeModel:
             raise ParameterError(f"unknown parameter {unknown[0]!r}; measured fields: {', '.join(MEASUREMENT_FIELDS)}")
         if not self.parameters or len(set(self.parameters)) != len(self.parameters):
             raise ParameterError(f"parameters {self.parameters} must be distinct and at least one")
+        if self.method not in METHODS:
+            raise ParameterError(f"method={self.method!r}, expected one of {', '.join(METHODS)}")
+        bad = [q for q in self.joint_params or () if q not in self.parameters]
+        if bad:
+            raise ParameterError(f"joint parameter {bad[0]!r} is not one of the model's parameters "
+                                 f"{', '.join(self.parameters)}")
+        if not self.ranks or any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0
+                                 for k in self.ranks):
+            raise ParameterError(f"ranks={self.ranks!r}, expected one or more integers >= 0")
+        if isinstance(self.folds, bool) or not isinstance(self.folds, (int, np.integer)) or self.folds < 2:
+            raise ParameterError(f"folds={self.folds!r}, expected an integer >= 2")
 
     def fit(self, template: Template, bodies: BodySet, measurements=None, landmarks: Landmarks | None = None,
             progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
@@ -109,9 +142,24 @@ class BodyShapeModel:
         if measurements is None:
             measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
                                    bodies.sexes, self.landmarks_, names=bodies.names)
-        self.measurements_ = {f: np.array(measurements.column(f), dtype=np.float64) for f in MEASUREMENT_FIELDS}
+        values = {f: np.array(measurements.column(f), dtype=np.float64) for f in MEASUREMENT_FIELDS}
         say("decomposing")
         bv = decompose(template, bodies.points)
+        return self.fit_vectors(template, bv, values, bodies.names, bodies.sexes, progress)
+
+    def fit_vectors(self, template: Template, bv: BodyVectors, measurements: Mapping, names, sexes,
+                    progress: Callable[[str], None] | None = None, select: bool = True) -> "BodyShapeModel":
+        """fit() from decomposed bodies: bv (n, ...) body vectors, measurements {field: (n,)}; returns self.
+
+        Cross-validation folds reuse one decomposition through this (``usdbody evaluate``);
+        ``select=False`` skips the cross-validation and keeps the first of ``ranks``.
+        """
+        say = progress or (lambda step: None)
+        self._check_parameters()
+        if not hasattr(self, "landmarks_"):
+            self.landmarks_ = load_landmarks()
+        n = len(names)
+        self.measurements_ = {f: np.asarray(measurements[f], dtype=np.float64) for f in MEASUREMENT_FIELDS}
         say("PCA")
         self.pca_ = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
         coeffs, _ = self.pca_.transform(bv)
@@ -129,11 +177,55 @@ class BodyShapeModel:
         fit = fit_wls(x, self.coefficients_, self.weights_, self.parameters, self.pca_.coefficient_names_)
         self.regression_ = prune(fit, self.prune_alpha) if self.prune_alpha is not None else fit
         self.parameters_ = tuple(self._info(p, x[:, i]) for i, p in enumerate(self.parameters))
+        self._select(template, x, say, select)
         self.template_checksum_ = template_checksum(template)
         self.topology_checksum_ = topology_checksum(template)
-        self.body_names_ = tuple(bodies.names)
-        self.sexes_ = tuple(bodies.sexes)
+        self.body_names_ = tuple(names)
+        self.sexes_ = tuple(sexes)
         return self
+
+    def settings(self) -> dict:
+        """Constructor arguments that fit a model configured like this one (for refits on folds)."""
+        groups = getattr(getattr(self, "pca_", None), "groups_", self.groups)
+        return dict(parameters=self.parameters, variance=self.variance, max_components=self.max_components,
+                    calibration=self.calibration, calibration_bounds=self.calibration_bounds,
+                    prune_alpha=self.prune_alpha, groups=groups, method=self.method,
+                    joint_params=self.joint_params, ranks=self.ranks,
+                    folds=self.folds)
+
+    def _joint_params(self) -> tuple:
+        if self.joint_params is not None:
+            return self.joint_params
+        lengths = tuple(q for q in self.parameters if q in LENGTH_PARAMETERS)
+        return lengths or self.parameters
+
+    def fixed_slopes(self) -> np.ndarray:
+        """(K, p) bool: the slopes the person model holds at 0 (joint translations on non-joint parameters)."""
+        groups = {g.name: g.component for g in self.pca_.groups_}
+        rows = np.array([groups[name.split(":")[0]] == "translations" for name in self.pca_.coefficient_names_])
+        cols = np.array([q not in self.joint_params_ for q in self.parameters])
+        return rows[:, None] & cols[None, :]
+
+    def _select(self, template, x, say, select: bool = True) -> None:
+        """Cross-validate the identity ranks; keep the person model of the best rank, or the linear one."""
+        self.person_, self.selection_ = None, None
+        self.joint_params_ = self._joint_params() if self.method == "person" else self.parameters
+        self.method_ = self.method
+        fixed = self.fixed_slopes()
+        k = int(self.ranks[0])
+        metric = None
+        if select:
+            say("cross-validating")
+            metric = vertex_metric(self, template)
+            self.selection_ = cross_validate(x, self.coefficients_, self.weights_, metric, self.ranks, self.folds,
+                                             fixed if fixed.any() else None)
+            k = self.selection_.best
+        if self.method == "person":
+            if metric is None:
+                metric = vertex_metric(self, template) if k > 0 else np.eye(self.coefficients_.shape[1])
+            self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, k,
+                                            self.parameters, self.pca_.coefficient_names_,
+                                            fixed if fixed.any() else None)
 
     def _info(self, name, values):
         std, mean = _weighted_std(values, self.weights_)
@@ -191,8 +283,20 @@ class BodyShapeModel:
 
     def modify_encoded(self, template, coefficients, residual, x_src, x_trg) -> Shape:
         """b' = E(x_trg) + (b - E(x_src)) in coefficient space, residual kept."""
-        delta = self.regression_.delta(np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64))
-        return self.decode(template, coefficients + delta, residual)
+        return self.decode(template, coefficients + self.delta(coefficients, x_src, x_trg), residual)
+
+    def delta(self, coefficients, x_src, x_trg) -> np.ndarray:
+        """(K,) change of coefficients for the body ``coefficients`` (K,) moved from x_src (p,) to x_trg (p,)."""
+        x_src, x_trg = np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64)
+        if getattr(self, "person_", None) is not None:
+            return self.person_.delta(coefficients, x_src, x_trg)
+        return self.regression_.delta(x_src, x_trg)
+
+    def predict(self, x) -> np.ndarray:
+        """E(x) (..., K): the average person's coefficients for parameters x (..., p)."""
+        if getattr(self, "person_", None) is not None:
+            return self.person_.predict_average(x)
+        return self.regression_.predict(np.asarray(x, dtype=np.float64))
 
     def modify(self, template: Template, points, x_src, x_trg) -> Shape:
         """The body ``points`` moved from parameters x_src (p,) to x_trg (p,), identity kept."""
@@ -201,7 +305,7 @@ class BodyShapeModel:
 
     def synthesize(self, template: Template, x) -> Shape:
         """The average body E(x) for parameters x (p,): no residual."""
-        return self.decode(template, self.regression_.predict(np.asarray(x, dtype=np.float64)), None)
+        return self.decode(template, self.predict(np.asarray(x, dtype=np.float64)), None)
 
     def shape_per_unit(self, template: Template) -> dict:
         """{parameter: (n_vertices, 3)} rest-shape change per +1 unit of each parameter.
@@ -212,7 +316,9 @@ class BodyShapeModel:
         zero = self.pca_.stack_coefficients({g: np.zeros(k) for g, k in self.pca_.n_components_.items()})
         base = self.decode(template, zero).points
         out = {}
-        slopes = self.regression_.slopes  # (K, p)
+        # The average person's slopes; the person-dependent part needs a person (see delta).
+        slopes = self.person_.slopes_for(np.zeros(self.person_.k)) if getattr(self, "person_", None) is not None \
+            else self.regression_.slopes  # (K, p)
         for i, p in enumerate(self.parameter_names):
             out[p] = self.decode(template, zero + slopes[:, i]).points - base
         return out
@@ -241,15 +347,19 @@ class BodyShapeModel:
             d[f"pca/{k}/explained_variance"] = pca.explained_variance_[k]
             d[f"pca/{k}/explained_variance_ratio"] = pca.explained_variance_ratio_[k]
             d[f"pca/{k}/total_variance"] = np.array([pca.total_variance_[k]])
-        r = self.regression_
-        for f in dataclasses.fields(r):
-            v = getattr(r, f.name)
-            if f.name in ("param_names", "response_names"):
-                d[f"regression/{f.name}"] = np.array(v)
-            elif f.name == "alpha":
-                d["regression/alpha"] = np.array([np.nan if v is None else v])
-            else:
-                d[f"regression/{f.name}"] = np.asarray(v)
+        d.update(_fit_to_arrays(self.regression_, "regression"))
+        d["method"] = np.array([self.method, self.method_])
+        d["joint_params"] = np.array(self.joint_params_)
+        if self.selection_ is not None:
+            sel = self.selection_
+            d["selection/ranks"] = np.array(sel.ranks, dtype=np.int64)
+            d["selection/rms_m"] = sel.rms_m
+            d["selection/per_body"] = sel.per_body
+            d["selection/folds"] = np.array([sel.folds], dtype=np.int64)
+            d["selection/paper_rms_m"] = np.array([sel.paper_rms_m])
+        if self.person_ is not None:
+            d.update(self.person_.to_arrays("person"))
+            d.update(_fit_to_arrays(self.person_.fit, "person/fit"))
         c = self.calibration_
         if c is not None:
             d["calibration/constraints"] = np.array([str(x) for x in c.constraints])
@@ -301,23 +411,28 @@ class BodyShapeModel:
             pca.n_features_[k] = int(pca.means_[k].size)
         pca.coefficient_names_ = tuple(f"{g.name}:{i}" for g in groups for i in range(pca.n_components_[g.name]))
         m.pca_ = pca
-        kw = {}
-        for f in dataclasses.fields(RegressionFit):
-            v = d[f"regression/{f.name}"]
-            if f.name in ("param_names", "response_names"):
-                kw[f.name] = tuple(str(x) for x in v)
-            elif f.name == "alpha":
-                kw[f.name] = None if np.isnan(v[0]) else float(v[0])
-            elif f.name in ("n", "df_resid"):
-                kw[f.name] = int(v)
-            else:
-                kw[f.name] = np.asarray(v)
-        kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
-        for key in ("se", "t", "p_values"):
-            kw[key] = kw[key].reshape(kw["coef"].shape)
-        kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
-        kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
-        m.regression_ = RegressionFit(**kw)
+        m.regression_ = _fit_from_arrays(d, "regression")
+        m.selection_, m.person_, m.method_ = None, None, "linear"
+        m.method, m.joint_params_ = "linear", m.parameters
+        if "method" in d:  # older assets hold the linear model only
+            m.method, m.method_ = (str(v) for v in d["method"])
+            m.joint_params_ = tuple(str(v) for v in d["joint_params"])
+            m.joint_params = m.joint_params_
+        if "selection/ranks" in d:
+            m.selection_ = CVResult(tuple(int(k) for k in d["selection/ranks"]), np.asarray(d["selection/rms_m"], float),
+                                    np.asarray(d["selection/per_body"], float).reshape(len(d["selection/ranks"]), -1),
+                                    int(np.asarray(d["selection/folds"])[0]),
+                                    float(np.asarray(d["selection/paper_rms_m"])[0]))
+            m.ranks, m.folds = m.selection_.ranks, m.selection_.folds
+        if m.method_ == "person":
+            k = int(np.asarray(d["person/k"])[0])
+            K = m.coefficients_.shape[1]
+            m.person_ = PersonTerms(k, np.asarray(d["person/x_mean"], float),
+                                    np.asarray(d["person/linear"], float).reshape(-1, K),
+                                    np.asarray(d["person/directions"], float).reshape(k, K),
+                                    _fit_from_arrays(d, "person/fit"))
+        elif m.method_ != "linear":
+            raise ValueError(f"unknown model method {m.method_!r}")
         if "calibration/constraints" in d:
             cons = parse_constraints([str(x) for x in d["calibration/constraints"]])
             b = np.asarray(d["calibration/bounds"], dtype=np.float64)
@@ -333,3 +448,51 @@ class BodyShapeModel:
         else:
             m.calibration, m.calibration_ = None, None
         return m
+
+
+def _fit_to_arrays(r: RegressionFit, prefix: str) -> dict:
+    """A RegressionFit as {prefix/field: array}."""
+    d = {}
+    for f in dataclasses.fields(r):
+        v = getattr(r, f.name)
+        if f.name in ("param_names", "response_names"):
+            d[f"{prefix}/{f.name}"] = np.array(v)
+        elif f.name == "alpha":
+            d[f"{prefix}/alpha"] = np.array([np.nan if v is None else v])
+        else:
+            d[f"{prefix}/{f.name}"] = np.asarray(v)
+    return d
+
+
+def _fit_from_arrays(d: Mapping, prefix: str) -> RegressionFit:
+    """Inverse of _fit_to_arrays."""
+    kw = {}
+    for f in dataclasses.fields(RegressionFit):
+        v = d[f"{prefix}/{f.name}"]
+        if f.name in ("param_names", "response_names"):
+            kw[f.name] = tuple(str(x) for x in v)
+        elif f.name == "alpha":
+            kw[f.name] = None if np.isnan(v[0]) else float(v[0])
+        elif f.name in ("n", "df_resid"):
+            kw[f.name] = int(v)
+        else:
+            kw[f.name] = np.asarray(v)
+    kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
+    for key in ("se", "t", "p_values"):
+        kw[key] = kw[key].reshape(kw["coef"].shape)
+    kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
+    kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
+    return RegressionFit(**kw)
+
+
+def vertex_metric(model: "BodyShapeModel", template: Template) -> np.ndarray:
+    """(K, K) R with ‖R Δc‖² the mean squared vertex move of a coefficient change Δc (K,).
+
+    The rest shape is linear in the coefficients, so decoding each unit coefficient gives the
+    columns of that linear map U (3n, K); R is the symmetric root of UᵀU / n.
+    """
+    k = model.coefficients_.shape[1]
+    base = model.decode(template, np.zeros(k)).points.ravel()
+    u = np.stack([model.decode(template, np.eye(k)[i]).points.ravel() - base for i in range(k)], axis=1)
+    evals, evecs = np.linalg.eigh(u.T @ u / template.n_vertices)
+    return (evecs * np.sqrt(np.clip(evals, 0.0, None))) @ evecs.T
