@@ -80,8 +80,8 @@ def joint_errors(tpl: Path, n: int, seed: int = JOINT_SEED):
     return np.array(errs), list(matches)
 
 
-def modification(tpl: Path, women: Path, n: int, seed: int = PAIR_SEED) -> np.ndarray:
-    """(n, 2) RMS errors (metres) to the heavier twin: unchanged, modified."""
+def modification(tpl: Path, women: Path, n: int, seed: int = PAIR_SEED, fit_args=()) -> np.ndarray:
+    """(n, 2) RMS errors (metres) to the heavier twin: unchanged, modified. fit_args: extra `fit` options."""
     from usdbody.cli import main
     from usdbody.commands.rig import rig_loaded
     from usdbody.makehuman import MakeHumanSource
@@ -98,7 +98,7 @@ def modification(tpl: Path, women: Path, n: int, seed: int = PAIR_SEED) -> np.nd
     maps = read_surface_maps(tpl)
     with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
         mp = Path(d) / "m.usdc"
-        assert main(["fit", "--template", str(tpl), "--examples", str(women), "--out", str(mp)]) == 0
+        assert main(["fit", "--template", str(tpl), "--examples", str(women), *fit_args, "--out", str(mp)]) == 0
         model = read_model(mp)[0]
     people = sample_population(source, n, "female", seed, skew=0.0, template=ref)
     rng = np.random.default_rng(seed)
@@ -129,10 +129,11 @@ def main(argv=None) -> int:
         no_root = [i for i, n in enumerate(names) if not n.endswith("Root")]
         print(f"  without the unweighted Root: mean {1e3 * e[:, no_root].mean():.2f} mm, "
               f"p95 {1e3 * np.percentile(e[:, no_root], 95):.2f} mm")
-        r = modification(tpl, women, n_pairs)
-        print(f"modification, {len(r)} held-back women (seed {PAIR_SEED}) on the rig's topology: unchanged "
-              f"{1e3 * r[:, 0].mean():.2f} mm, modified {1e3 * r[:, 1].mean():.2f} mm, ratio "
-              f"{r[:, 1].mean() / r[:, 0].mean():.3f}; better on {int(np.sum(r[:, 1] < r[:, 0]))}/{len(r)}")
+        for label, extra in (("default model", ()), ("--method linear (the paper's)", ("--method", "linear"))):
+            r = modification(tpl, women, n_pairs, fit_args=extra)
+            print(f"modification ({label}), {len(r)} held-back women (seed {PAIR_SEED}) on the rig's topology: "
+                  f"unchanged {1e3 * r[:, 0].mean():.2f} mm, modified {1e3 * r[:, 1].mean():.2f} mm, ratio "
+                  f"{r[:, 1].mean() / r[:, 0].mean():.3f}; better on {int(np.sum(r[:, 1] < r[:, 0]))}/{len(r)}")
     return 0
 
 
