@@ -2,9 +2,9 @@
 
 Scans: voxel remesh (8 mm here for speed; 4 mm in the opt-in run and the benchmark), Taubin
 smoothing, 0.7 mm noise along the normals, no soles, a 3.5 cm hole, shuffled vertices, random
-heading and place on the floor; one scan has both arms raised by 8 degrees (posed with usdbody's
-own rig and UsdSkel-convention skinning). Truth is compared after a rigid alignment (Kabsch) only;
-measurements come from usdbody.anthropometry on both bodies.
+heading and place on the floor. One scan also lacks the top of its head; one has both arms raised
+by 8 degrees (posed with usdbody's own rig and UsdSkel-convention skinning). Truth is compared
+after a rigid alignment (Kabsch) only; measurements come from usdbody.anthropometry on both bodies.
 
 Budget: about 35 s on an idle 2-core machine. `pytest -m slow tests/test_register.py` runs 6 more
 bodies (women and men) at 4 mm instead.
@@ -55,8 +55,9 @@ def write_scans(folder, template, sex, count, seed, pitch, raised=(-1,)):
     for i, body in enumerate(truth):
         rng = np.random.default_rng(seed * 100 + i)
         shaped = raise_arms(template, body, 8.0) if i in [r % count for r in raised] else body
+        # Scan 1 also lacks the top of its head (5 cm), as scans often do.
         v, f, rot, trans = make_scan(shaped, template.face_vertex_counts, template.face_vertex_indices, rng,
-                                     pitch=pitch)
+                                     pitch=pitch, head_hole=0.05 if i == 1 else 0.0)
         path = folder / f"{sex}_scan_{i}.ply"
         trimesh.Trimesh(v, f, process=False).export(str(path))
         paths.append(path)
@@ -153,11 +154,13 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     bad = tmp_path / "flat.obj"
     trimesh.creation.box(extents=(0.6, 0.3, 1.8)).subdivide().subdivide().subdivide().export(str(bad))
     out = tmp_path / "set.usdc"
-    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--json", "--out", out) == 2
+    assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--json", "--progress", "--out", out) == 2
     captured = capsys.readouterr()
     assert not out.exists()
     assert "flat.obj" in captured.err and "--mesh-up" in captured.err
-    report = json.loads(captured.out)
+    assert "register:" in captured.err and "/2" in captured.err  # the progress bar, on stderr only
+    report = json.loads(captured.out)  # stdout holds the JSON document and nothing else
+    assert report["schema"] == "usdbody.register/1"
     assert [s["ok"] for s in report["scans"]] == [True, False] and report["written"] is None
     # --skip-bad writes the good one; here with the prior taken from a fitted model's bodies.
     assert run_cli("register", "--template", TEMPLATE, paths[1], bad, "--skip-bad", "--model", female_model,
@@ -167,6 +170,23 @@ def test_a_bad_scan_in_a_batch_is_named_and_nothing_is_written_unless_skip_bad(r
     assert "model" in bodies.provenance[0]["prior"]["source"]
     _, truth, *_ = registered
     assert kabsch_error(bodies.points[0], truth[1]).mean() <= 0.010
+
+
+def test_landmarks_given_in_the_scan_files_coordinates(registered, template, tmp_path):
+    from usdbody.registration.landmarks import template_landmarks
+
+    paths, truth, maps, _ = registered  # scan 0 is in the dress pose, so its true landmarks are known
+    rot, trans = maps[0]
+    points = {name: (truth[0][v] @ rot.T + trans).tolist() for name, v in template_landmarks(template).items()}
+    lm = tmp_path / "landmarks.json"
+    lm.write_text(json.dumps({paths[0].stem: points}))
+    out = tmp_path / "lm.usdc"
+    assert run_cli("register", "--template", TEMPLATE, paths[0], "--landmarks", lm, "--out", out) == 0
+    bodies = examples_io.read_examples(out, template)
+    assert bodies.provenance[0]["landmarks"] is True
+    assert kabsch_error(bodies.points[0], truth[0]).mean() <= 0.010
+    lm.write_text(json.dumps({"someone_else": points}))
+    assert run_cli("register", "--template", TEMPLATE, paths[0], "--landmarks", lm, "--out", out) == 2
 
 
 @pytest.mark.slow

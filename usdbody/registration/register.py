@@ -8,7 +8,7 @@ import numpy as np
 
 from ..meshfiles import fan_triangles
 from . import checks
-from .alignment import candidate_placements, heading_rotation
+from .alignment import candidate_placements, footprint_axis, heading_rotation
 from .posing import Skinning, rotation_vector
 from .prior import ShapePrior, features
 from .refine import graph_laplacian, refine
@@ -22,6 +22,7 @@ class RegistrationSettings:
 
     fit: FitSettings = field(default_factory=FitSettings)
     headings: int = 2            # candidate headings tried (4 when the footprint is nearly round)
+    round_footprint: float = 1.5  # major/minor SD ratio of the footprint below which it counts as round
     coarse_vertices: int = 2500  # model vertices used while choosing the heading
     coarse_samples: int = 4000   # scan samples used while choosing the heading
     fit_vertices: int = 5000     # model vertices used in the final statistical fit
@@ -136,16 +137,19 @@ def register_surface(template, scan_points: np.ndarray, scan_triangles: np.ndarr
         starts = [_kabsch(start_shape[lv], lq)]
     else:
         lv = None
-        starts = candidate_placements(scan.points, area_w, start_shape, settings.headings)
+        # A footprint that is nearly round gives no reliable shoulder line: try right angles too.
+        _, elongation = footprint_axis(scan.points, area_w)
+        headings = max(settings.headings, 4 if elongation < settings.round_footprint else 2)
+        starts = candidate_placements(scan.points, area_w, start_shape, headings)
     coarse = StatisticalFit(prior, skin, tris, settings.fit, vertex_subset=coarse_vertices,
                             landmarks=None if lv is None else (lv, lq))
     tried = []
     for rot, trans in starts:
         st = FitState(c0.copy(), np.broadcast_to(np.eye(3), (m, 3, 3)).copy(), rot, trans)
-        # Placement alone first, then limbs, then shape alone: a free pose and shape together this early
-    # trade against each other.
+        # Placement alone first, then limbs, then shape alone: a free pose and shape together this
+        # early trade against each other.
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.rigid_cutoffs, shape=False, pose=False)
-        # Limbs far from the dress pose are found with the mean shape, before the shape moves.
+        # Limbs far from the dress pose are found with the starting shape, before the shape moves.
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.limb_cutoffs, shape=False, pose=True)
         st = coarse.run(st, scan, coarse_rows, cutoffs=settings.shape_cutoffs, shape=True, pose=False)
         y = coarse.evaluate(st)["y"]

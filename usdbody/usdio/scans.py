@@ -68,7 +68,7 @@ def _read_mesh_file(path: Path) -> tuple:
 
 def _read_usd_mesh(path: Path) -> tuple:
     """World-space points of the stage's meshes (composed transforms, metersPerUnit, upAxis applied)."""
-    from pxr import Usd, UsdGeom
+    from pxr import UsdGeom
 
     from . import stage as stage_io
 
@@ -78,7 +78,6 @@ def _read_usd_mesh(path: Path) -> tuple:
     if not meshes:
         raise InputError(f"{path}: holds no Mesh prim (expected a scanned body mesh)")
     k = stage_io.stage_to_metres_yup(stage)
-    cache = UsdGeom.XformCache(Usd.TimeCode.Default())
     pts_all, tris_all, base = [], [], 0
     for prim in meshes:
         mesh = UsdGeom.Mesh(prim)
@@ -91,8 +90,10 @@ def _read_usd_mesh(path: Path) -> tuple:
         if counts.min() < 3 or counts.sum() != len(indices):
             raise InputError(f"{path}: {prim.GetPath()} has malformed faces (faceVertexCounts do not match "
                              f"faceVertexIndices)")
-        world = np.array(cache.GetLocalToWorldTransform(prim), dtype=np.float64)
-        pts = stage_io.points_to_internal(pts @ world[:3, :3] + world[3, :3], k)
+        # Every transform UsdGeom composes, at rest, then metersPerUnit and upAxis (as bodies are read).
+        what = f"{path}:{prim.GetPath()}"
+        m = stage_io.check_affine(stage_io.local_to_internal(stage, prim, what), what)
+        pts = stage_io.transform_points(pts, m)
         pts_all.append(pts)
         tris_all.append(fan_triangles(counts, indices) + base)
         base += len(pts)
@@ -115,6 +116,11 @@ def read_scan(path, mesh_scale: float = 1.0, mesh_up: str = "y") -> Scan:
     if not (np.isfinite(mesh_scale) and mesh_scale > 0):
         raise InputError(f"--mesh-scale {mesh_scale}: expected a positive number of metres per file unit")
     if suffix in USD_SUFFIXES:
+        if mesh_scale != 1.0 or mesh_up.lower() != "y":
+            import warnings
+
+            warnings.warn(f"{path}: --mesh-scale and --mesh-up apply to OBJ/PLY scans; a USD scan's own "
+                          f"metersPerUnit and upAxis are used")
         pts, tris, k = _read_usd_mesh(path)
         units = "USD stage metersPerUnit and upAxis"
     else:
