@@ -620,7 +620,8 @@ def _girth_planes(points, lm: GirthLandmark):
         normals = np.broadcast_to(UP, a.shape).copy()
     else:
         normals = lm.set_mean(points, "normal_to") - lm.set_mean(points, "normal_from")
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):  # coinciding vertices: _measure_girth says so
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     levels = np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
         s = lm.set_mean(points, "seed")  # (B, 3)
