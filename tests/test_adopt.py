@@ -376,3 +376,23 @@ def test_a_joint_map_pairs_a_joint_the_positions_do_not(rig_in, reference):
     on_rig = mapped.from_reference(body)
     got = mapped.template.joint_regressor(on_rig)[j]
     assert np.linalg.norm(got - reference.joint_regressor(body)[k]) < 2e-3
+
+
+def test_inputs_and_their_layers_are_never_overwritten(adopted, tmp_path, capsys):
+    import shutil
+
+    tpl, women = adopted
+    before, set_before = tpl.read_bytes(), women.read_bytes()
+    ref = tmp_path / "reference.usda"
+    shutil.copy(TEMPLATE, ref)
+    capsys.readouterr()
+    assert main(["adopt-template", str(RIG), "--reference", str(ref), "--out", str(ref)]) == 2
+    assert main(["transfer", str(women), "--to", str(tpl), "--out", str(tpl)]) == 2
+    # A set that only sublayers the transferred one: writing over the layer it pulls in is refused too.
+    wrapper = tmp_path / "wrapper.usda"
+    wrapper.write_text(f'#usda 1.0\n(\n    defaultPrim = "Examples"\n    subLayers = [@{women}@]\n)\n')
+    assert main(["transfer", str(wrapper), "--to", str(tpl), "--out", str(women)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all("input" in e for e in err), err
+    assert tpl.read_bytes() == before and women.read_bytes() == set_before
+    assert ref.read_bytes() == TEMPLATE.read_bytes()

@@ -93,15 +93,14 @@ def run(args) -> int:
 
     from ..adopt.adopt import adopt
     from ..adopt.carry import read_joint_map
-    from ..atomic import refuse_overwriting_inputs
     from ..usdio import skel as skel_io
     from ..usdio.examples import identifier
-    from ..usdio.stage import check_output_path
+    from ..usdio.stage import check_output_path, protect_inputs
     from ..usdio.surface_map import write_adopted
 
     out = check_output_path(args.out)
     ref_path = Path(args.reference) if args.reference else default_reference()
-    refuse_overwriting_inputs(out, args.rig, ref_path, args.joint_map, *(args.examples or ()))
+    protect_inputs(out, args.rig, ref_path, args.joint_map, *(args.examples or ()))
     rig = skel_io.read_template(args.rig, args.prim)
     reference = skel_io.read_template(ref_path)
     joint_map = (read_joint_map(args.joint_map, rig.rig.joint_paths, reference.rig.joint_paths)

@@ -34,16 +34,16 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..adopt.transfer import transfer_set
-    from ..atomic import refuse_overwriting_inputs
     from ..errors import InputError
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
-    from ..usdio.stage import check_output_path, open_stage
+    from ..usdio.stage import check_output_path, open_stage, protect_inputs
     from ..usdio.surface_map import read_surface_maps
     from .adopt_template import default_reference
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.set, args.to, args.reference)
+    ref_path = Path(args.reference) if args.reference else default_reference()
+    protect_inputs(out, args.set, args.to, ref_path)
     target = skel_io.read_template(args.to, check=False)
     maps = read_surface_maps(args.to)
     if maps is None:
@@ -54,7 +54,6 @@ def run(args) -> int:
     bodies = examples_io.examples_from_stage(stage)
     counts, indices = examples_io.topology_from_stage(stage)
     joint_names = examples_io.reference_joint_names(args.set)
-    ref_path = Path(args.reference) if args.reference else default_reference()
     ref = skel_io.read_template(ref_path, check=False)
     moved, faces_from, names, direction = transfer_set(bodies, counts, indices, joint_names, target, maps, ref,
                                                        what=str(args.set))
