@@ -38,6 +38,8 @@ COMMANDS = (
     "samples",
     "plugin_path",
     "demo",
+    "adopt_template",
+    "transfer",
 )
 
 

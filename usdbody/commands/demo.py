@@ -11,8 +11,12 @@ hip-to-waist ratio one sample SD down and up, stature -8 / +8 cm, every target k
 the sample mean, all --exact), animate them with the procedural walk, draw previews, validate
 every USD file, and write index.md.
 
-example:
-  usdbody demo --out demo"""
+With --template, the same runs on another template: a studio rig adopted with adopt-template gets
+the sample women moved onto its topology first, and every output carries the rig's joints.
+
+examples:
+  usdbody demo --out demo
+  usdbody demo --template char_template.usda --out demo_char"""
 
 STEP_SD = 1.0  # fat % and hip/waist variants: one weighted sample SD down and up
 STATURE_STEP_CM = 8.0
@@ -23,6 +27,10 @@ HWR_ORDINARY_SD = 1.75  # the two women's own hip/waist stays within this, so bo
 def add_arguments(p):
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created; files in it are replaced)")
     p.add_argument("--samples", metavar="DIR", help="sample assets folder (default: the bundled samples; see `usdbody samples`)")
+    p.add_argument("--template", metavar="T",
+                   help="run on this template instead of the sample one: an adopted studio rig (usdbody "
+                        "adopt-template; the sample women are moved onto it first with transfer) or a template "
+                        "in the sample sets' topology")
 
 
 def _sample_dir(arg):
@@ -85,6 +93,15 @@ def _run(args, samples, out) -> int:
 
     template = str(skel_io.write_template(skel_io.read_template(samples / "template.usda"), out / "template.usdc"))
     examples = str(samples / "examples_female.usdc")
+    if args.template:
+        from ..usdio.surface_map import read_surface_maps
+
+        if read_surface_maps(args.template) is not None:
+            moved = str(out / "examples_female_on_template.usdc")
+            step("moving the sample women onto the template's topology",
+                 ["transfer", examples, "--to", str(args.template), "--reference", template, "--out", moved])
+            examples = moved
+        template = str(args.template)
     model = out / "female_model.usdc"
     step("fitting the calibrated female model", ["fit", "--template", template, "--examples", examples,
                                                   "--calibrate", "--bounds", "0.1", "10", "--out", str(model)])

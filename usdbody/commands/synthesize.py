@@ -69,7 +69,10 @@ def run(args) -> int:
     missed = warn_missed(args.name, model.parameter_names, x, measured, model.parameters_,
                          hint="the average body E(x) meets its parameters only approximately")
     body = body.replace(info={"sex": sex, "synthesized": {p: float(v) for p, v in zip(model.parameter_names, x)},
-                              "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)}})
+                              "measured": {p: float(v) for p, v in zip(model.parameter_names, measured)},
+                              # an adopted template's: the body measures and animates without it
+                              **{k: dict(template.info)[k] for k in ("landmarks", "joint_matches")
+                                 if k in dict(template.info)}})
     skel_io.write_template(body, out)
     if args.json:
         from ..jsonout import print_json
