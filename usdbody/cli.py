@@ -32,6 +32,8 @@ COMMANDS = (
     "export_variant",
     "preview",
     "export_mesh",
+    "batch",
+    "crowd",
     "samples",
     "plugin_path",
     "demo",

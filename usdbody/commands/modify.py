@@ -64,7 +64,11 @@ def load_model_and_template(model_path, template_path=None):
     from ..types import template_checksum
     from ..usdio import skel as skel_io
     from ..usdio.model import read_model
+    from ..bulk.cache import lookup
 
+    hit = lookup(model_path, template_path)  # a batch job's model, sent to its worker once
+    if hit is not None:
+        return hit
     model, ref, checksum = read_model(model_path)
     path = template_path or ref
     if path is None or not __import__("os").path.exists(path):

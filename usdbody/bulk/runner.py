@@ -1,0 +1,105 @@
+"""Run jobs on Dask: a LocalCluster on loopback or an existing scheduler; results as plain dicts.
+
+A job function runs on a worker, takes its broadcast model as a Dask future argument and returns
+``{"status": "ok"|"failed", "seconds", "message", ...}``; it never raises, so one failing job
+cannot stop the others.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+
+from ..errors import InputError, UsdBodyError
+
+
+def require_dask():
+    """Import dask.distributed, or an InputError saying how to install it."""
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise InputError("this command needs Dask: pip install 'usdbody[dask]' (dask[distributed])") from None
+    return dask.distributed
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None, processes: bool = True,
+                dashboard: bool = True, say=None):
+    """A dask.distributed Client: to ``scheduler`` (an address such as tcp://farm:8786) when given,
+    else to a LocalCluster of ``workers`` single-threaded processes listening on 127.0.0.1 only."""
+    distributed = require_dask()
+    say = say or (lambda line: print(line, file=sys.stderr))
+    if scheduler:
+        try:
+            client = distributed.Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        cluster = None
+    else:
+        n = workers or max(1, min(os.cpu_count() or 1, 8))
+        if n < 1:
+            raise InputError(f"--workers {n}: must be at least 1")
+        cluster = distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=processes, host="127.0.0.1",
+            dashboard_address="127.0.0.1:0" if dashboard else None,
+            # the workers inherit the CLI's one-thread BLAS
+            env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"} if processes else None)
+        client = distributed.Client(cluster)
+    try:
+        link = None
+        with contextlib.suppress(Exception):
+            link = client.dashboard_link if (scheduler or dashboard) else None
+        say(f"dask: {len(client.scheduler_info().get('workers', {}))} workers at "
+            f"{client.scheduler.address}" + (f"; dashboard {link}" if link else "; no dashboard (pip install bokeh)"))
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc: str = "jobs") -> list:
+    """Submit ``fn(job, shared_future)`` per job; returns results in job order.
+
+    shared : {key: object} sent to every worker once (broadcast); job["shared"] names its key.
+    """
+    from tqdm import tqdm
+
+    distributed = require_dask()
+    futures_of = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
+    futures = [client.submit(fn, job, futures_of.get(job.get("shared")), key=f"usdbody-{desc}-{i}-{time.time_ns()}",
+                             pure=False, retries=0)
+               for i, job in enumerate(jobs)]
+    index = {f.key: i for i, f in enumerate(futures)}
+    results = [None] * len(jobs)
+    enabled = sys.stderr.isatty() if progress is None else progress
+    with tqdm(total=len(jobs), desc=desc, file=sys.stderr, disable=not enabled, leave=False) as bar:
+        for f in distributed.as_completed(futures):
+            i = index[f.key]
+            try:
+                results[i] = f.result()
+            except Exception as exc:  # noqa: BLE001 - a worker lost mid-job; report it as the job's failure
+                results[i] = {"status": "failed", "seconds": None, "message": f"worker error: {exc}"}
+            bar.update(1)
+    return results
+
+
+def guarded(fn):
+    """Call ``fn()`` with one-thread BLAS; a dict of status/seconds/message (never raises)."""
+    import warnings
+
+    from threadpoolctl import threadpool_limits
+
+    t0 = time.perf_counter()
+    try:
+        with threadpool_limits(limits=1), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a job's warnings reach the summary through its own result
+            extra = fn() or {}
+        return {"status": "ok", "seconds": round(time.perf_counter() - t0, 3), "message": "", **extra}
+    except UsdBodyError as exc:
+        return {"status": "failed", "seconds": round(time.perf_counter() - t0, 3), "message": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - an unexpected fault still must not stop the other jobs
+        return {"status": "failed", "seconds": round(time.perf_counter() - t0, 3),
+                "message": f"internal error: {type(exc).__name__}: {exc}"}
