@@ -42,7 +42,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
         if n < 1:
             raise InputError(f"--workers {n}: must be at least 1")
         cluster = distributed.LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=processes, host="127.0.0.1",
+            n_workers=n, threads_per_worker=1, processes=processes,
+            **({"host": "127.0.0.1"} if processes else {}),  # threads talk inproc, no sockets
             dashboard_address="127.0.0.1:0" if dashboard else None,
             # the workers inherit the CLI's one-thread BLAS
             env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"} if processes else None)

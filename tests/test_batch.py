@@ -1,0 +1,149 @@
+"""usdbody batch on an in-process LocalCluster of 2 workers: outputs, failures, resume, broadcast."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from conftest import SAMPLE
+
+distributed = pytest.importorskip("dask.distributed")
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                       dashboard_address=None)  # inproc transport: no sockets
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _batch(argv, client, capsys):
+    from usdbody.cli import build_parser
+    from usdbody.commands import batch
+
+    args = build_parser().parse_args(["batch", *argv, "--json"])
+    capsys.readouterr()
+    rc = batch.run(args, client=client)
+    return rc, json.loads(capsys.readouterr().out)
+
+
+def _manifest(path, rows):
+    cols = ["command", "model", "body", "name", "variants", "exact", "set"]
+    path.write_text("\n".join([",".join(cols)] + [",".join(r.get(c, "") for c in cols) for r in rows]) + "\n")
+    return path
+
+
+def _rows(model):
+    ex = str(SAMPLE / "examples_female.usdc")
+    return [
+        {"command": "modify", "model": model, "body": ex, "name": "female_003",
+         "variants": "heavy:fat_percent=32;tall:stature_cm=168"},
+        {"command": "modify", "model": model, "body": "examples_female", "name": "female_005",
+         "variants": "slim:fat_percent=20", "exact": "true"},
+        {"command": "modify", "model": model, "body": ex, "name": "female_999", "variants": "slim:fat_percent=20"},
+        {"command": "synthesize", "model": model, "name": "average30", "set": "fat_percent=30;stature_cm=165"},
+        {"command": "register", "model": model, "body": "scan.obj"},
+    ]
+
+
+def _unstamped(path) -> str:
+    """The file's layer as text without its customLayerData (the batch provenance stamp)."""
+    from pxr import Sdf
+
+    layer = Sdf.Layer.OpenAsAnonymous(str(path))
+    assert "usdbody:provenance" in layer.customLayerData
+    layer.ClearCustomLayerData()
+    return layer.ExportToString()
+
+
+def test_batch_outputs_failures_and_stamp(tmp_path, female_model_path, client, capsys):
+    from usdbody.cli import main
+    from usdbody.usdio.provenance import read_stamp
+    from usdbody.usdio.validate import validate_file
+
+    manifest = _manifest(tmp_path / "jobs.csv", _rows(str(female_model_path)))
+    out = tmp_path / "out"
+    rc, doc = _batch([str(manifest), "--out", str(out)], client, capsys)
+    assert rc == 1 and doc["schema"] == "usdbody.batch/1"
+    status = {j["name"]: j for j in doc["jobs"]}
+    assert [status[n]["status"] for n in ("female_003", "female_005", "average30")] == ["ok"] * 3, status["female_005"]["message"]
+    bad = status["female_999"]
+    assert bad["status"] == "failed" and bad["row"] == 3 and "female_999" in bad["message"]
+    assert bad["file"] == str(manifest) and not (out / "female_999.usda").exists()
+    assert status["scan"]["status"] == "failed" and "register" in status["scan"]["message"]
+    assert (doc["ok"], doc["failed"], doc["skipped"]) == (3, 2, 0)
+    # The same job run by the command itself writes the same file, apart from the stamp.
+    (tmp_path / "ref").mkdir()
+    direct = tmp_path / "ref" / "female_005.usda"  # as deep as out/, so the model's relative path matches
+    assert main(["modify", str(female_model_path), str(SAMPLE / "examples_female.usdc"), "--body", "female_005",
+                 "--variant", "slim:fat_percent=20", "--exact", "--out", str(direct)]) == 0
+    from pxr import Sdf
+
+    assert _unstamped(out / "female_005.usda") == Sdf.Layer.OpenAsAnonymous(str(direct)).ExportToString()
+    assert read_stamp(out / "female_005.usda")["hash"] == status["female_005"]["hash"]
+    assert not [f for f in validate_file(out / "female_003.usda") if f.severity == "error"]
+    assert sorted(os.listdir(out)) == ["average30.usda", "female_003.usda", "female_005.usda"]  # no temp files
+
+
+def test_resume_after_interrupted_run(tmp_path, female_model_path, client, capsys):
+    manifest = _manifest(tmp_path / "jobs.csv", _rows(str(female_model_path))[:2] + _rows(str(female_model_path))[3:4])
+    out = tmp_path / "out"
+    rc, first = _batch([str(manifest), "--out", str(out)], client, capsys)
+    assert rc == 0 and first["ok"] == 3
+    kept = (out / "female_003.usda").stat().st_mtime_ns
+    # What a killed run leaves: one output missing with its temp file behind, one torn file.
+    os.replace(out / "female_005.usda", out / ".female_005.abc123.usda")
+    text = (out / "average30.usda").read_bytes()
+    (out / "average30.usda").write_bytes(text[: len(text) // 3])
+    rc, doc = _batch([str(manifest), "--resume", "--out", str(out)], client, capsys)
+    assert rc == 0
+    assert {j["name"]: j["status"] for j in doc["jobs"]} == {"female_003": "skipped", "female_005": "ok",
+                                                             "average30": "ok"}
+    assert (out / "female_003.usda").stat().st_mtime_ns == kept
+    assert (out / "average30.usda").read_bytes() == text  # rewritten whole, byte for byte
+    # A changed row (another target) has another hash: resume runs it again.
+    manifest.write_text(manifest.read_text().replace("fat_percent=20", "fat_percent=21"))
+    rc, doc = _batch([str(manifest), "--resume", "--out", str(out)], client, capsys)
+    assert {j["name"]: j["status"] for j in doc["jobs"]}["female_005"] == "ok" and doc["skipped"] == 2
+
+
+def test_json_manifest_and_model_sent_once(tmp_path, female_model_path, client, capsys, monkeypatch):
+    import usdbody.usdio.model as model_io
+
+    calls = []
+    real = model_io.read_model
+    monkeypatch.setattr(model_io, "read_model", lambda p: calls.append(p) or real(p))
+    rows = [{"command": "modify", "model": str(female_model_path), "body": str(SAMPLE / "examples_female.usdc"),
+             "name": f"female_0{i:02d}", "variants": [f"v:fat_percent={20 + i}"], "exact": False} for i in range(4)]
+    manifest = tmp_path / "jobs.json"
+    manifest.write_text(json.dumps(rows))
+    rc, doc = _batch([str(manifest), "--out", str(tmp_path / "o")], client, capsys)
+    assert rc == 0 and doc["ok"] == 4
+    assert len(calls) <= 2  # the client's plan and broadcast, never once per job
+
+
+@pytest.mark.parametrize("rows, needle", [
+    ([{"command": "modify", "model": "m.usdc", "body": "b.usda", "variants": "a:fat_percent=1", "colour": "red"}],
+     "column 'colour' is not an option"),
+    ([{"command": "modify", "model": "m.usdc", "body": "b.usda", "variants": "a:fat_percent=1", "exact": "maybe"}],
+     "expected true or false"),
+    ([{"command": "explode", "model": "m.usdc"}], "command 'explode'"),
+])
+def test_bad_rows_are_reported(tmp_path, rows, needle):
+    from usdbody.bulk.manifest import job_of
+
+    job = job_of({"name": "", "set": "", **rows[0]}, 1, tmp_path)
+    assert job.error and needle in job.error
+
+
+def test_bad_manifest_is_a_usage_error(tmp_path, capsys):
+    from conftest import assert_cli_fails
+
+    bad = tmp_path / "jobs.json"
+    bad.write_text('{"command": "modify"}')
+    assert_cli_fails(["batch", str(bad), "--out", str(tmp_path / "o")], tmp_path / "o", capsys, "list of objects")
