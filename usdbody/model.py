@@ -156,14 +156,25 @@ class BodyShapeModel:
         """
         say = progress or (lambda step: None)
         self._check_parameters()
+        say("PCA")
+        pca = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
+        coeffs, _ = pca.transform(bv)
+        return self.fit_coefficients(template, pca, pca.stack_coefficients(coeffs), measurements, names, sexes,
+                                     progress, select)
+
+    def fit_coefficients(self, template: Template, pca: GroupedPCA, coefficients: np.ndarray, measurements: Mapping,
+                         names, sexes, progress: Callable[[str], None] | None = None,
+                         select: bool = True) -> "BodyShapeModel":
+        """fit_vectors() after its PCA: a fitted GroupedPCA, the bodies' (n, K) coefficients and
+        measurements {field: (n,)}; returns self. The chunked fit (usdbody.bulk.largefit) comes in here."""
+        say = progress or (lambda step: None)
+        self._check_parameters()
         if not hasattr(self, "landmarks_"):
             self.landmarks_ = load_landmarks()
         n = len(names)
         self.measurements_ = {f: np.asarray(measurements[f], dtype=np.float64) for f in MEASUREMENT_FIELDS}
-        say("PCA")
-        self.pca_ = GroupedPCA(self.groups, self.variance, self.max_components).fit(bv)
-        coeffs, _ = self.pca_.transform(bv)
-        self.coefficients_ = self.pca_.stack_coefficients(coeffs)
+        self.pca_ = pca
+        self.coefficients_ = np.asarray(coefficients, dtype=np.float64)
         say("calibrating")
         if self.calibration:
             self.calibration_ = calibrate(self.measurements_, parse_constraints(self.calibration), self.calibration_bounds)

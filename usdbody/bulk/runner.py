@@ -24,6 +24,12 @@ def require_dask():
     return dask.distributed
 
 
+def _has(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None, processes: bool = True,
                 dashboard: bool = True, say=None):
@@ -53,7 +59,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
         with contextlib.suppress(Exception):
             link = client.dashboard_link if (scheduler or dashboard) else None
         say(f"dask: {len(client.scheduler_info().get('workers', {}))} workers at "
-            f"{client.scheduler.address}" + (f"; dashboard {link}" if link else "; no dashboard (pip install bokeh)"))
+            f"{client.scheduler.address}" + (f"; dashboard {link}" if link else "")
+            + (" (needs bokeh: pip install bokeh)" if link and not _has("bokeh") and not scheduler else ""))
         yield client
     finally:
         client.close()
