@@ -1,0 +1,25 @@
+"""Correspondence sets read a chunk of bodies at a time (one file or many), for the chunked fit."""
+
+from __future__ import annotations
+
+from . import stage as stage_io
+from .examples import _example_prims, examples_from_stage
+
+
+def example_names(stage) -> list:
+    """The body names of an opened correspondence set, in file order."""
+    where = stage.GetRootLayer().identifier
+    out = []
+    for p in _example_prims(stage, where):
+        a = p.GetAttribute("usdbody:name")
+        out.append(str(a.Get()) if a and a.HasAuthoredValue() else p.GetName())
+    return out
+
+
+def iter_chunks(paths, template, size: int):
+    """Yield (BodySet of at most ``size`` bodies, file path) over every body of every file."""
+    for path in paths:
+        stage = stage_io.open_stage(path)
+        names = example_names(stage)
+        for start in range(0, len(names), size):
+            yield examples_from_stage(stage, template, names[start:start + size]), str(path)
