@@ -24,9 +24,15 @@ one person with about 0.43-0.50 of the unchanged error against 0.60-0.77 for the
 whose slopes would otherwise absorb the sample's correlations; with several parameters the
 regression separates them anyway, and strongly unequal weights add variance (see the README).
 
+--chunk-size N reads, checks, measures and decomposes N bodies at a time and fits the PCA by
+randomised subspace iteration over body vectors spilled to a temporary folder (--scratch), so
+memory is bounded by the chunk, not by the sample; --examples then takes several files. The result
+equals the in-memory fit to round-off (E(x) within 1e-9 relative on the sample sets; README).
+
 example:
   usdbody fit --template template --examples examples_female --out female_model.usdc
-  usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc"""
+  usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc
+  usdbody fit --template template --examples scans_a.usdc scans_b.usdc --chunk-size 250 --out big.usdc"""
 
 
 def add_arguments(p):
@@ -34,8 +40,9 @@ def add_arguments(p):
 
     p.add_argument("--template", required=True, metavar="T", type=input_path,
                    help="template asset (or the sample name template)")
-    p.add_argument("--examples", required=True, metavar="E", type=input_path,
-                   help="correspondence set (or a sample name: examples_female, examples_male)")
+    p.add_argument("--examples", required=True, metavar="E", type=input_path, nargs="+",
+                   help="correspondence set (or a sample name: examples_female, examples_male); "
+                        "several with --chunk-size")
     p.add_argument("--params", nargs="+", metavar="NAME", default=None,
                    help="regression parameters (default: fat_percent hip_waist_ratio stature_cm)")
     p.add_argument("--calibrate", action="append", nargs="?", const="stature_cm~fat_percent=0", metavar="SPEC",
@@ -53,6 +60,9 @@ def add_arguments(p):
                    help="identity ranks to cross-validate (default 0 1 2 3 4 6 8; 0 = no interactions)")
     p.add_argument("--folds", type=int, default=10, metavar="K", help="cross-validation folds (default 10)")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
+    p.add_argument("--chunk-size", type=int, metavar="N",
+                   help="large samples: N bodies in memory at a time, PCA on chunks (several --examples allowed)")
+    p.add_argument("--scratch", metavar="DIR", help="--chunk-size: folder for the spilled body vectors (default: TMPDIR)")
     p.add_argument("--progress", action="store_true", help="show progress even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="MODEL", help="output .usda/.usdc")
     from ..jsonout import add_json_argument
@@ -73,7 +83,14 @@ def run(args) -> int:
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, args.examples)
+    refuse_overwriting_inputs(out, args.template, *args.examples)
+    if args.chunk_size is not None and args.chunk_size < 2:
+        raise ParameterError(f"--chunk-size {args.chunk_size}: must be at least 2")
+    if len(args.examples) > 1 and args.chunk_size is None:
+        raise ParameterError(f"--examples: {len(args.examples)} files need --chunk-size (the chunked fit)")
+    if args.scratch and args.chunk_size is None:
+        raise ParameterError("--scratch needs --chunk-size")
+    examples = args.examples[0]
     t0 = time.perf_counter()
 
     from ..progress import Steps
@@ -89,28 +106,37 @@ def run(args) -> int:
     with Steps(9, "fit", enabled=True if args.progress else None) as steps:
         steps.say("reading")
         template = skel_io.read_template(args.template)
-        bodies = examples_io.read_examples(args.examples, template)
-        # The plausibility guard, before anything is fitted: each body's shape in space, then its
-        # measurements (measured once here and handed to the fit).
-        from ..anthropometry import measure
-        from ..plausibility import check_body, check_measurements
+        if args.chunk_size:
+            from ..bulk.largefit import fit_chunked
+            from ..usdio.example_chunks import iter_chunks
 
-        steps.say("checking the bodies")
-        for name, pts in zip(bodies.names, bodies.points):
-            check_body(pts, f"{args.examples}:{name}", reference=template.points)
-        measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
-                               bodies.sexes, names=bodies.names)
-        check_measurements(measurements, [f"{args.examples}:{n}" for n in bodies.names])
-        model.fit(template, bodies, measurements=measurements, progress=steps.say)
+            # the same guard and measurements, a chunk at a time (fit_chunked)
+            fit_chunked(model, template, iter_chunks(args.examples, template, args.chunk_size), args.chunk_size,
+                        progress=steps.say, folder=args.scratch)
+        else:
+            bodies = examples_io.read_examples(examples, template)
+            # The plausibility guard, before anything is fitted: each body's shape in space, then its
+            # measurements (measured once here and handed to the fit).
+            from ..anthropometry import measure
+            from ..plausibility import check_body, check_measurements
+
+            steps.say("checking the bodies")
+            for name, pts in zip(bodies.names, bodies.points):
+                check_body(pts, f"{examples}:{name}", reference=template.points)
+            measurements = measure(bodies.points, template.face_vertex_counts, template.face_vertex_indices,
+                                   bodies.sexes, names=bodies.names)
+            check_measurements(measurements, [f"{examples}:{n}" for n in bodies.names])
+            model.fit(template, bodies, measurements=measurements, progress=steps.say)
         steps.say("writing")
         write_model(model, template, args.template, out)
+    n_bodies = len(model.body_names_)
     seconds = time.perf_counter() - t0
     if args.json:
         from ..jsonout import print_json
 
-        print_json("fit", **summary_record(model, len(bodies), out, seconds))
+        print_json("fit", **summary_record(model, n_bodies, out, seconds))
         return 0
-    print(summary(model, len(bodies), out, seconds))
+    print(summary(model, n_bodies, out, seconds))
     if out.suffix.lower() == ".usda":
         print(f"  note: {out.name} is {out.stat().st_size / 2**20:.0f} MB of text; a .usdc model loads several "
               f"times faster in `modify`")
