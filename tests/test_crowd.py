@@ -78,15 +78,6 @@ def test_seed_gives_the_same_people(small_crowd, female_model_path, client, caps
     doc = _crowd([str(female_model_path), "--count", "3", "--set", "fat_percent=28±4", "stature_cm=163+-6",
                   "--seed", "5", "--variant", "heavy:fat_percent=34", "--out", str(tmp_path / "a")], client, capsys)
     assert doc["count"] == 3
-    # Person i depends only on the seed and i's draws, not on --count, when the draws are the first ones.
-    from usdbody.bulk.crowd import distribution, draw_people, parse_set
-    from usdbody.usdio.model import read_model
-
-    m = read_model(female_model_path)[0]
-    dist = distribution(m, parse_set(["fat_percent=28±4", "stature_cm=163+-6"], m.parameter_names))
-    x8, _ = draw_people(m, dist, 8, 5)
-    x3, _ = draw_people(m, dist, 3, 5)
-    np.testing.assert_array_equal(x8[:3], x3)
     other = _crowd([str(female_model_path), "--count", "3", "--set", "fat_percent=28±4", "stature_cm=163+-6",
                     "--seed", "5", "--variant", "heavy:fat_percent=34", "--out", str(tmp_path / "b")],
                    client, capsys)
@@ -105,9 +96,18 @@ def test_draws_reproduce_the_distribution(female_model):
     dist = distribution(female_model, {"fat_percent": (27.0, 4.0), "stature_cm": (162.0, 6.0)},
                         {("fat_percent", "stature_cm"): 0.3})
     x, r = draw_people(female_model, dist, 4000, 1)
-    np.testing.assert_allclose(x.mean(0), dist.means, atol=0.05 * dist.sds.max())
-    np.testing.assert_allclose(x.std(0, ddof=1), dist.sds, rtol=0.06)
+    assert np.all(np.abs(x.mean(0) - dist.means) < 0.01 * dist.sds), (x.mean(0), dist.means)
+    np.testing.assert_allclose(x.std(0, ddof=1), dist.sds, rtol=0.02)
     assert abs(np.corrcoef(x[:, 0], x[:, 2])[0, 1] - 0.3) < 0.05
+    for seed in range(3):  # a crowd of 100, moment-matched (a redraw beyond 3 model SDs aside)
+        x, _ = draw_people(female_model, dist, 100, seed)
+        assert np.all(np.abs(x.mean(0) - dist.means) < 0.05 * dist.sds), seed
+        assert np.all(np.abs(x.std(0, ddof=1) / dist.sds - 1) < 0.1), seed
+    narrow = distribution(female_model, {"fat_percent": (27.0, 2.0), "hip_waist_ratio": (1.47, 0.02),
+                                         "stature_cm": (162.0, 4.0)})
+    x, _ = draw_people(female_model, narrow, 100, 3)  # nothing near the model's 3 SD: exact moments
+    np.testing.assert_allclose(x.mean(0), narrow.means, rtol=1e-9)
+    np.testing.assert_allclose(np.cov(x.T), narrow.covariance, rtol=1e-7, atol=1e-12)
     from usdbody.bulk.crowd import residual_covariance
 
     np.testing.assert_allclose(np.cov(r.T), residual_covariance(female_model), atol=0.1 * np.abs(residual_covariance(female_model)).max())

@@ -150,25 +150,43 @@ def residual_covariance(model) -> np.ndarray:
 def draw_people(model, dist: Distribution, count: int, seed: int, max_sd: float = 3.0) -> tuple:
     """(x (count, p), r (count, K)) for ``count`` people, deterministic for ``seed``.
 
-    Draws whose parameters lie beyond ``max_sd`` of the model's sample SDs are drawn again (the
-    model refuses to extrapolate that far), so a requested distribution much wider than the model's
-    sample comes out narrower; the index CSV shows what was drawn.
+    The parameters are a Latin hypercube in the standard normal's quantiles, moment-matched (the
+    sample of z made exactly zero-mean and white) and then correlated by the distribution's
+    covariance: a crowd of any size > p has exactly the requested means, SDs and correlations
+    (independent draws would stray by 1/sqrt(N) SD: 0.1 SD for 100 people), before any redraw. Draws beyond ``max_sd`` of the model's sample SDs (the model
+    refuses to extrapolate that far) are replaced by fresh independent draws, so a requested
+    distribution much wider than the model's sample comes out narrower; the index CSV shows what
+    was drawn.
     """
+    from scipy.stats import norm, qmc
+
     if count < 1:
         raise ParameterError(f"--count {count}: must be at least 1")
     rng = np.random.default_rng(seed)
+    p = len(dist.names)
     lx = _sqrt_psd(dist.covariance)
     lr = _sqrt_psd(residual_covariance(model))
-    mean = np.array([p.mean for p in model.parameters_])
-    std = np.array([p.std for p in model.parameters_])
-    xs, tries = [], 0
-    while len(xs) < count:
-        x = dist.means + lx @ rng.standard_normal(len(dist.names))
-        tries += 1
-        if np.all(np.abs(x - mean) <= max_sd * std):
-            xs.append(x)
-        elif tries > 100 * count:
+    mean = np.array([q.mean for q in model.parameters_])
+    std = np.array([q.std for q in model.parameters_])
+    z = norm.ppf(qmc.LatinHypercube(d=p, seed=rng).random(count))
+    if count > p + 1:
+        z = z - z.mean(axis=0)
+        evals, evecs = np.linalg.eigh(np.cov(z.T).reshape(p, p))
+        if evals.min() > 1e-12:
+            z = z @ (evecs / np.sqrt(evals)) @ evecs.T
+    x = dist.means + z @ lx.T
+
+    def inside(v):
+        return np.all(np.abs(v - mean) <= max_sd * std, axis=-1)
+
+    for i in np.flatnonzero(~inside(x)):
+        for _ in range(1000):
+            v = dist.means + lx @ rng.standard_normal(p)
+            if inside(v):
+                x[i] = v
+                break
+        else:
             raise ParameterError(f"the requested distribution lies beyond {max_sd:g} of the model's sample SDs "
                                  f"for nearly every draw; fit a model on a sample that covers it")
     r = (lr @ rng.standard_normal((lr.shape[0], count))).T
-    return np.array(xs), r
+    return x, r
