@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -21,6 +22,7 @@ COMMANDS = (
     "validate",
     "population",
     "import_meshes",
+    "register",
     "measure",
     "rig",
     "fit",
@@ -67,6 +69,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that temp files are removed as on Ctrl-C (exit 143)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _quiet_cpp_stderr():
+    """Keep what C++ code (USD's TF_WARN, its memory-mapping notes) writes to file descriptor 2 off the
+    terminal, while Python's sys.stderr (usdbody's own one-line messages) still reaches it.
+
+    USDBODY_USD_DIAGNOSTICS=1 turns this off, to see USD's raw diagnostics when debugging.
+    """
+    if os.environ.get("USDBODY_USD_DIAGNOSTICS") == "1":
+        yield
+        return
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    old_stderr = sys.stderr
+    try:
+        uses_fd2 = sys.stderr is not None and sys.stderr.fileno() == 2
+    except (AttributeError, OSError, ValueError):
+        uses_fd2 = False  # captured (pytest, demo's redirect): it does not write to fd 2 at all
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        if uses_fd2:
+            sys.stderr.flush()
+            sys.stderr = open(os.dup(saved), "w", buffering=1, encoding=old_stderr.encoding,
+                              errors=old_stderr.errors)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+        if uses_fd2:
+            sys.stderr.close()
+            sys.stderr = old_stderr
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"usdbody: warning: {message}", file=sys.stderr)
 
@@ -97,8 +144,13 @@ def main(argv=None) -> int:
     import scipy.sparse.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
+    import signal
+    import threading
+
+    on_main = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _on_sigterm) if on_main else None
     try:
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1), _quiet_cpp_stderr():
             rc = int(args._run(args) or 0)
         sys.stdout.flush()  # here, not at exit, so a closed pipe is caught below
         return rc
@@ -112,11 +164,24 @@ def main(argv=None) -> int:
     except UsdBodyError as exc:
         print(f"usdbody {args.command}: failed: {exc}", file=sys.stderr)
         return 1
+    except RuntimeError as exc:  # pxr.Tf.ErrorException: a corrupt USD file read lazily, deep in a reader
+        from .usdio.stage import usd_error
+
+        err = usd_error(exc)
+        if err is None:
+            raise
+        print(f"usdbody {args.command}: error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"usdbody {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"usdbody {args.command}: terminated (SIGTERM); nothing was left half-written", file=sys.stderr)
+        return 143
     finally:
         warnings.showwarning = old
+        if on_main:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

@@ -102,11 +102,12 @@ def write_mesh(path, points, counts, indices, name):
 def run(args) -> int:
     import numpy as np
 
-    from ..atomic import check_output_path, refuse_overwriting_inputs
+    from ..atomic import check_output_path
+    from ..usdio.stage import protect_inputs
     from ..errors import InputError
 
     out = check_output_path(args.out, (".obj", ".ply"))
-    refuse_overwriting_inputs(out, args.file)
+    protect_inputs(out, args.file)
     if args.variant and args.body:
         raise InputError(f"{args.file}: --variant picks a variant of an asset; --body a body of a set")
     name, pts, counts, indices = _posed(args) if args.posed is not None else _rest(args)

@@ -79,11 +79,11 @@ def run(args) -> int:
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio.model import write_model
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, *args.examples)
+    protect_inputs(out, args.template, *args.examples)
     if args.chunk_size is not None and args.chunk_size < 2:
         raise ParameterError(f"--chunk-size {args.chunk_size}: must be at least 2")
     if len(args.examples) > 1 and args.chunk_size is None:

@@ -14,6 +14,7 @@ example:
 
 
 def add_arguments(p):
+    from ..limits import positive_float
     from ..samples import input_path
 
     p.add_argument("files", nargs="+", metavar="FILE", help="OBJ or PLY files")
@@ -21,7 +22,7 @@ def add_arguments(p):
                    help="template asset (or the sample name template)")
     p.add_argument("--sex", required=True, choices=("female", "male"),
                    help="sex of every body: mesh files do not record it, and it picks the body-fat equation")
-    p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
+    p.add_argument("--scale", type=positive_float, default=1.0, help="metres per file unit (default 1; 0.01 for cm)")
     p.add_argument("--up", choices=("y", "z"), default="y", help="the files' up axis (default y)")
     p.add_argument("--out", required=True, metavar="FILE", help="output .usda/.usdc")
 
@@ -38,11 +39,11 @@ def run(args) -> int:
     from ..types import BodySet
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
-    from ..atomic import refuse_overwriting_inputs
+    from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    refuse_overwriting_inputs(out, args.template, *args.files)
+    protect_inputs(out, args.template, *args.files)
     if not (np.isfinite(args.scale) and args.scale > 0):
         raise ParameterError(f"--scale {args.scale}: expected a positive number")
     template = skel_io.read_template(args.template)

@@ -9,6 +9,7 @@ import numpy as np
 from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import TopologyError, UsdFormatError
+from ..rigcheck import check_bind_transforms, check_template
 from ..types import JointRegressor, Rig, Template
 from . import stage as stage_io
 
@@ -208,8 +209,11 @@ def _read_regressor(skel_prim: Usd.Prim) -> JointRegressor | None:
     if not (a and b and a.HasAuthoredValue() and b.HasAuthoredValue()):
         return None
     k = int(a.GetCustomDataByKey("elementSize") or 1)
-    return JointRegressor(np.array(a.Get(), dtype=np.int32).reshape(-1, k),
-                          np.array(b.Get(), dtype=np.float64).reshape(-1, k))
+    idx, w = np.array(a.Get(), dtype=np.int32), np.array(b.Get(), dtype=np.float64)
+    if k < 1 or idx.size != w.size or idx.size % k:
+        raise UsdFormatError(f"{skel_prim.GetStage().GetRootLayer().identifier}:{skel_prim.GetPath()}: the joint regressor has {idx.size} indices and {w.size} "
+                             f"weights, not rows of elementSize {k}")
+    return JointRegressor(idx.reshape(-1, k), w.reshape(-1, k))
 
 
 def _unplain(value):
@@ -284,6 +288,7 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     stage_io.check_similarity(frame, f"{where}:{skel_prim.GetPath()}",
                               "world transform (its own and its parents', with the stage's units and up axis)")
     rig = read_rig(UsdSkel.Skeleton(skel_prim), frame, where)
+    check_bind_transforms(rig, f"{where}:{skel_prim.GetPath()}")  # before anything inverts them
     points = _array(mesh.GetPointsAttr(), where, "points", np.float64)
     counts = _array(mesh.GetFaceVertexCountsAttr(), where, "faceVertexCounts", np.int32)
     indices = _array(mesh.GetFaceVertexIndicesAttr(), where, "faceVertexIndices", np.int32)
@@ -321,9 +326,11 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     if st and st.HasAuthoredValue():
         uvs = np.array(st.ComputeFlattened(), dtype=np.float32)
     info = root.GetCustomDataByKey("usdbody") or {}
-    return Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
-                    joint_indices=ji, joint_weights=jw, geom_bind_transform=np.eye(4), name=root.GetName(),
-                    info=_unplain(dict(info)), joint_regressor=_read_regressor(skel_prim))
+    t = Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
+                 joint_indices=ji, joint_weights=jw, geom_bind_transform=np.eye(4), name=root.GetName(),
+                 info=_unplain(dict(info)), joint_regressor=_read_regressor(skel_prim))
+    check_template(t, f"{where}:{root.GetPath()}")  # corrupt rigs stop here, before any computation
+    return t
 
 
 def read_template(path, prim_path: str | None = None, check: bool = True) -> Template:
