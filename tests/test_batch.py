@@ -33,7 +33,7 @@ def _batch(argv, client, capsys):
 
 
 def _manifest(path, rows):
-    cols = ["command", "model", "body", "name", "variants", "exact", "set"]
+    cols = ["command", "model", "body", "name", "variants", "exact", "set", "template"]
     path.write_text("\n".join([",".join(cols)] + [",".join(r.get(c, "") for c in cols) for r in rows]) + "\n")
     return path
 
@@ -47,7 +47,7 @@ def _rows(model):
          "variants": "slim:fat_percent=20", "exact": "true"},
         {"command": "modify", "model": model, "body": ex, "name": "female_999", "variants": "slim:fat_percent=20"},
         {"command": "synthesize", "model": model, "name": "average30", "set": "fat_percent=30;stature_cm=165"},
-        {"command": "register", "model": model, "body": "scan.obj"},
+        {"command": "register", "body": "scan.obj", "template": "template"},
     ]
 
 
@@ -75,7 +75,7 @@ def test_batch_outputs_failures_and_stamp(tmp_path, female_model_path, client, c
     bad = status["female_999"]
     assert bad["status"] == "failed" and bad["row"] == 3 and "female_999" in bad["message"]
     assert bad["file"] == str(manifest) and not (out / "female_999.usda").exists()
-    assert status["scan"]["status"] == "failed" and "register" in status["scan"]["message"]
+    assert status["scan"]["status"] == "failed" and "scan.obj" in status["scan"]["message"]
     assert (doc["ok"], doc["failed"], doc["skipped"]) == (3, 2, 0)
     # The same job run by the command itself writes the same file, apart from the stamp.
     (tmp_path / "ref").mkdir()
@@ -125,6 +125,16 @@ def test_json_manifest_and_model_sent_once(tmp_path, female_model_path, client, 
     rc, doc = _batch([str(manifest), "--out", str(tmp_path / "o")], client, capsys)
     assert rc == 0 and doc["ok"] == 4
     assert len(calls) <= 2  # the client's plan and broadcast, never once per job
+
+
+def test_register_rows(tmp_path, client, capsys):
+    from usdbody.usdio import examples as examples_io
+
+    manifest = _manifest(tmp_path / "scans.csv", [{"command": "register", "body": "scan_anna", "template": "template"}])
+    rc, doc = _batch([str(manifest), "--out", str(tmp_path / "o")], client, capsys)
+    assert rc == 0 and doc["jobs"][0]["status"] == "ok", doc["jobs"][0]["message"]
+    bodies = examples_io.read_examples(tmp_path / "o" / "scan_anna.usda")  # the body column's stem
+    assert list(bodies.names) == ["anna"] and bodies.provenance[0]["source_file"].endswith("anna.ply")
 
 
 @pytest.mark.parametrize("rows, needle", [

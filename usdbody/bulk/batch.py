@@ -29,6 +29,9 @@ def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usda") -> tupl
         if j.error:
             continue
         try:
+            if j.command == "register":
+                j.digest = provenance(j, None, digests)  # its template is a column (an input already)
+                continue
             if j.template is None:
                 if j.model not in refs:
                     refs[j.model] = read_model(j.model)[1]
@@ -36,7 +39,10 @@ def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usda") -> tupl
             else:
                 template = j.template
             j.digest = provenance(j, str(template) if template else None, digests)
-        except (OSError, Exception) as exc:  # noqa: BLE001 - reported as the row's failure
+        except OSError as exc:
+            j.error = f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc)
+            continue
+        except Exception as exc:  # noqa: BLE001 - reported as the row's failure
             j.error = str(exc)
             continue
         models.setdefault((os.path.abspath(j.model), j.template and os.path.abspath(j.template)), (j.model, j.template))
@@ -60,6 +66,9 @@ def load_shared(models: dict) -> dict:
 
 
 def _key(job: Job):
+    """The broadcast model a job uses, or None (register reads its own shape prior)."""
+    if job.command == "register":
+        return None
     return (os.path.abspath(job.model), job.template and os.path.abspath(job.template))
 
 
@@ -82,7 +91,10 @@ def run_job(job: dict, loaded) -> dict:
         mod = importlib.import_module(f"..commands.{job['command']}", __package__)
         with atomic_path(final) as tmp:
             args = parser.parse_args(job["argv"] + ["--out", tmp, "--json"])
-            with preloaded(job["model"], job["template"], loaded), captured() as (out, err):
+            import contextlib
+
+            slot = preloaded(job["model"], job["template"], loaded) if loaded is not None else contextlib.nullcontext()
+            with slot, captured() as (out, err):
                 rc = mod.run(args)
             if rc:
                 from ..errors import ComputationError
@@ -90,7 +102,7 @@ def run_job(job: dict, loaded) -> dict:
                 raise ComputationError(f"{job['command']} exited {rc}: {err.getvalue().strip()}")
             stamp(tmp, {"hash": job["digest"], "command": job["command"], "row": job["row"], "name": job["name"]})
         doc = json.loads(out.getvalue())
-        warnings = [w for v in doc.get("variants", []) for w in v.get("warnings", [])] + doc.get("warnings", [])
+        warnings = [w for v in doc.get("variants", []) for w in v.get("warnings", [])] + list(doc.get("warnings", []))
         return {"warnings": warnings}
 
     return guarded(work)
@@ -103,13 +115,13 @@ def run_batch(manifest, out_dir, client, resume: bool = False, progress=None, su
     out_dir = Path(out_dir)
     jobs, models, skipped = plan(manifest, out_dir, resume, suffix)
     runnable = [j for j in jobs if j.error is None and j.row not in skipped]
-    shared = load_shared({_key(j): models[_key(j)] for j in runnable}) if runnable else {}
+    shared = load_shared({_key(j): models[_key(j)] for j in runnable if _key(j) is not None})
     keys = {k: f"model{i}" for i, k in enumerate(shared)}
     from .runner import run_jobs
 
     payload = [{"row": j.row, "command": j.command, "name": j.name, "output": j.output, "argv": j.argv,
                 "model": j.model, "template": j.template, "digest": j.digest, "out_dir": str(out_dir),
-                "shared": keys[_key(j)]} for j in runnable]
+                "shared": keys.get(_key(j))} for j in runnable]
     results = []
     if payload:
         import contextlib

@@ -13,7 +13,7 @@ from pathlib import Path
 from ..errors import InputError
 
 COMMANDS = ("modify", "synthesize", "register")
-SUPPORTED = ("modify", "synthesize")
+SUPPORTED = ("modify", "synthesize", "register")
 BASE_COLUMNS = ("command", "model", "body", "name", "variants", "out")
 TRUE, FALSE = {"1", "true", "yes", "y", "on"}, {"", "0", "false", "no", "n", "off"}
 SUFFIXES = (".usda", ".usdc")
@@ -112,8 +112,10 @@ def _option(parser, column: str):
 def _extra(parser, column: str, value: str, base: Path) -> list:
     """argv for an extra column: a flag when the option is one, else ``--opt value``."""
     action = _option(parser, column)
-    if action is None or column in ("out", "json", "body", "prim", "variant"):
+    if action is None or column in ("out", "json", "body", "prim", "variant", "scans", "model"):
         raise RowError(f"column {column!r} is not an option of this command")
+    if column in ("jobs", "progress"):
+        raise RowError(f"column {column!r}: the batch runs each row as one job on one worker")
     flag = action.option_strings[-1]
     if action.nargs == 0:
         v = value.lower()
@@ -148,11 +150,20 @@ def job_of(row: dict, number: int, base: Path, suffix: str = ".usda") -> Job:
         if os.path.basename(out) != out or Path(out).suffix.lower() not in SUFFIXES:
             raise RowError(f"out {out!r}: must be a file name in --out DIR ending in .usda or .usdc")
         model = row.get("model", "").strip()
-        if not model:
-            raise RowError("column model is empty")
         parser = command_parser(command)
-        job.model = _input(model, base)
-        argv = [job.model]
+        if command == "register":
+            # register: body = the scan; model (optional) = the shape prior's bodies; template column required
+            if not body:
+                raise RowError("column body is empty (a register job needs a scan)")
+            if row.get("variants", "").strip():
+                raise RowError("a register job takes no variants")
+            job.model = _input(model, base) if model else None
+            argv = [_input(body, base)] + (["--model", job.model] if model else [])
+        else:
+            if not model:
+                raise RowError("column model is empty")
+            job.model = _input(model, base)
+            argv = [job.model]
         if command == "modify":
             if not body:
                 raise RowError("column body is empty (a modify job needs a body)")
@@ -164,10 +175,11 @@ def job_of(row: dict, number: int, base: Path, suffix: str = ".usda") -> Job:
                 raise RowError("column variants is empty (NAME:param=value,... joined by ';')")
             for v in variants:
                 argv += ["--variant", v]
-        elif row.get("variants", "").strip() or body:
-            raise RowError("a synthesize job takes no body or variants; give its parameters in a 'set' column")
-        elif name:
-            argv += ["--name", name]
+        elif command == "synthesize":
+            if row.get("variants", "").strip() or body:
+                raise RowError("a synthesize job takes no body or variants; give its parameters in a 'set' column")
+            if name:
+                argv += ["--name", name]
         for column, value in row.items():
             if column in BASE_COLUMNS or column == "" or value == "":
                 continue  # an empty cell: a column another command of a mixed manifest uses
@@ -175,7 +187,9 @@ def job_of(row: dict, number: int, base: Path, suffix: str = ".usda") -> Job:
         args = parser.parse_args(argv + ["--out", "check.usda"])
         job.argv = argv
         job.model, job.template = args.model, getattr(args, "template", None)
-        job.inputs = [p for p in (args.model, getattr(args, "body", None), job.template) if p]
+        job.inputs = [p for p in (args.model, getattr(args, "body", None), job.template,
+                                  *getattr(args, "scans", []), getattr(args, "examples", None),
+                                  getattr(args, "landmarks", None)) if p]
     except InputError as exc:
         job.error = str(exc)
     return job

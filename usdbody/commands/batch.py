@@ -1,20 +1,21 @@
-"""``usdbody batch``: many modify or synthesize jobs from a manifest, run on a Dask cluster."""
+"""``usdbody batch``: many modify, synthesize or register jobs from a manifest, run on a Dask cluster."""
 
 from __future__ import annotations
 
 NAME = "batch"
-HELP = "run many modify / synthesize jobs from a CSV or JSON manifest on Dask (local or a farm)"
+HELP = "run many modify / synthesize / register jobs from a CSV or JSON manifest on Dask (local or a farm)"
 DESCRIPTION = """Run one job per manifest row on dask.distributed and write one output per row,
 DIR/<name or body stem>.usda (column `out` picks another name; --format usdc for binary).
 
 MANIFEST is a CSV file with a header row (or a JSON list of objects with the same keys):
-  command   modify or synthesize (register: not in this build)
-  model     model asset from `usdbody fit`
-  body      modify: rigged asset, correspondence set, OBJ or PLY
+  command   modify, synthesize or register
+  model     model asset from `usdbody fit` (register: optional, the shape prior's bodies)
+  body      modify: rigged asset, correspondence set, OBJ or PLY; register: the scan
   name      the body's --body name inside a set (and the output's name), or empty
   variants  modify: NAME:param=value,... entries joined by ';'
   ...       any other column is the command's own option: exact, sex, template, source,
-            set (synthesize: param=value,...), allow_extrapolation, ... ; flags take true/false
+            set (synthesize: param=value,...), allow_extrapolation, mesh_scale, ... ;
+            flags take true/false; register rows need a template column
 Relative paths are taken from the manifest's folder when the file is there.
 
 With no --scheduler a LocalCluster of --workers single-threaded processes runs on this machine,
