@@ -35,6 +35,8 @@ COMMANDS = (
     "export_gltf",
     "preview",
     "export_mesh",
+    "batch",
+    "crowd",
     "samples",
     "plugin_path",
     "demo",
