@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 # As the CLI does: one BLAS thread, so outputs are byte-identical to the committed sample assets.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -130,3 +131,23 @@ def assert_cli_fails(argv, out, capsys, *needles) -> str:
         assert n in err, err
     assert out is None or not os.path.exists(out)
     return err
+
+
+NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
+
+
+def same_text_but_rounding(a: str, b: str, rtol=1e-9, atol=1e-9):
+    """a and b are equal apart from numbers that differ in their last digits.
+
+    Rebuilt sample assets are compared with this. The template's rest transforms and joint regressor
+    (and the motions' channels, made from them) go through LAPACK, whose kernels OpenBLAS
+    picks by CPU, so another processor changes the last bits (the regressor's least squares amplify
+    them to 2e-10 between two of the project's machines; 1e-9 of a weight on metre-scale points is
+    a nanometre). The same machine gives the same bytes (tests/test_import_makehuman.py), and the
+    text around the numbers must be identical."""
+    assert NUMBER.sub("#", a) == NUMBER.sub("#", b), "the files differ in more than numbers"
+    x = np.array([float(t) for t in NUMBER.findall(a)])
+    y = np.array([float(t) for t in NUMBER.findall(b)])
+    assert x.shape == y.shape
+    bad = ~np.isclose(x, y, rtol=rtol, atol=atol)
+    assert not bad.any(), f"{bad.sum()} numbers differ, the worst by {np.abs(x - y)[bad].max():g}"

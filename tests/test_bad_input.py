@@ -358,7 +358,7 @@ def test_13_nan_in_the_template(case, capfd, corrupt, needle):
 def test_13_model_array_of_the_wrong_length(case, capfd):
     os.chdir(case)
     stage = Usd.Stage.Open(str(case / "model.usdc"))
-    data = stage.GetPrimAtPath("/Model/Data")
+    data = stage.GetPrimAtPath("/BodyModel/Model/Data")
     for attr in data.GetAttributes():
         v = attr.Get()
         if attr.GetName().endswith(":mean") and hasattr(v, "__len__") and len(v) > 10:
@@ -558,8 +558,9 @@ def test_15_sigterm_at_any_moment_leaves_the_output_whole_or_absent(work, tmp_pa
 def test_15_failed_demo_leaves_no_folder_and_keeps_the_exit_code(tmp_path, capfd):
     samples = tmp_path / "samples"
     samples.mkdir()
-    (samples / "template.usda").write_text("#usda 1.0\n")  # no SkelRoot: fit fails with exit 2
+    (samples / "template.usda").write_text("#usda 1.0\n")  # no SkelRoot: the first step fails with exit 2
     shutil.copy(EXAMPLES, samples / "examples_female.usdc")
     os.chdir(tmp_path)
-    err = refused(["demo", "--samples", samples, "--out", "demo_out"], capfd, tmp_path, 2, "fit", "template.usda")
+    err = refused(["demo", "--samples", samples, "--out", "demo_out"], capfd, tmp_path, 2, "step failed",
+                  "template.usda", "no SkelRoot")
     assert not (tmp_path / "demo_out").exists(), err

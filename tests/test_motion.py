@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import REPO, SAMPLE, random_pose
+from conftest import REPO, SAMPLE, random_pose, same_text_but_rounding
 from usdbody import motion as mo
 from usdbody.errors import InputError, ParameterError
 from usdbody.skinning import forward_kinematics
@@ -271,7 +271,9 @@ def test_shipped_motions_are_what_the_build_tool_writes(tmp_path):
         sys.path.pop(0)
     assert build_motions.main(["--out-dir", str(tmp_path)]) == 0
     for name in ("tpose.usda", "walk_procedural.usda"):
-        assert (tmp_path / name).read_bytes() == (SAMPLE / "motions" / name).read_bytes(), name
+        if (tmp_path / name).read_bytes() != (SAMPLE / "motions" / name).read_bytes():
+            # float32 channels: another CPU may flip their last bit (relative 6e-8)
+            same_text_but_rounding((tmp_path / name).read_text(), (SAMPLE / "motions" / name).read_text(), rtol=2e-7)
 
 
 def test_tpose_bvh_retargets_through_the_reference_pose(human_rig):

@@ -1,31 +1,12 @@
-"""The committed sample assets are exactly what the project's commands make from the vendored subset."""
+"""The committed sample assets are what the project's commands make from the vendored subset
+(byte for byte, or to the last bits another CPU's LAPACK kernels change: conftest.same_text_but_rounding)."""
 
 from __future__ import annotations
 
-import re
-
-import numpy as np
-from conftest import SAMPLE
+from conftest import SAMPLE, same_text_but_rounding
 from usdbody.cli import main
 
 MH = SAMPLE / "makehuman"
-NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
-
-
-def same_text_but_rounding(a: str, b: str, rtol=1e-9, atol=1e-9):
-    """a and b are equal apart from numbers that differ in their last digits.
-
-    The template's rest transforms and joint regressor go through LAPACK, whose kernels OpenBLAS
-    picks by CPU, so another processor changes the last bits (the regressor's least squares amplify
-    them to 2e-10 between two of the project's machines; 1e-9 of a weight on metre-scale points is
-    a nanometre). The same machine gives the same bytes (tests/test_import_makehuman.py), and the
-    text around the numbers must be identical."""
-    assert NUMBER.sub("#", a) == NUMBER.sub("#", b), "the files differ in more than numbers"
-    x = np.array([float(t) for t in NUMBER.findall(a)])
-    y = np.array([float(t) for t in NUMBER.findall(b)])
-    assert x.shape == y.shape
-    bad = ~np.isclose(x, y, rtol=rtol, atol=atol)
-    assert not bad.any(), f"{bad.sum()} numbers differ, the worst by {np.abs(x - y)[bad].max():g}"
 
 
 def test_template_rebuilds_byte_for_byte(tmp_path):

@@ -327,7 +327,7 @@ class MakeHumanSource:
         for bone in sorted(raw["weights"]):
             try:
                 a = np.asarray(raw["weights"][bone], dtype=np.float64).reshape(-1, 2)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise SourceError(f"{p}: key 'weights.{bone}': expected a list of [vertex, weight] pairs") from None
             if not np.all(np.isfinite(a)) or np.any(a[:, 1] < 0) or np.any(a[:, 0] != np.round(a[:, 0])) or np.any(a[:, 0] < 0):
                 raise SourceError(f"{p}: key 'weights.{bone}': vertex ids must be non-negative integers and weights finite and >= 0")
@@ -390,7 +390,7 @@ def _parse_rig(raw, name: str, path: Path, groups) -> RigSpec:
     tails = tuple(_parse_placement(raw[b]["tail"], f"{b}.tail", path, groups) for b in order)
     try:
         rolls = np.array([float(raw[b]["roll"]) for b in order], dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SourceError(f"{path}: a key '<bone>.roll' is not a number") from None
 
     def defaults(end):

@@ -198,7 +198,7 @@ def _groups_from_ranges(raw, path: Path) -> dict[str, np.ndarray]:
     for name in sorted(raw):
         try:
             ranges = np.asarray(raw[name], dtype=np.int64).reshape(-1, 2)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise SourceError(f"{path}: key {name!r}: expected a list of [first, last] index pairs") from None
         if np.any(ranges[:, 1] < ranges[:, 0]) or np.any(ranges < 0):
             raise SourceError(f"{path}: key {name!r}: a range has last < first or a negative index")

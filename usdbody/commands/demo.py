@@ -91,7 +91,11 @@ def _run(args, samples, out) -> int:
     # every output passes validators that want large arrays in crate files, and the folder stands alone.
     from ..usdio import skel as skel_io
 
-    template = str(skel_io.write_template(skel_io.read_template(samples / "template.usda"), out / "template.usdc"))
+    try:
+        template = str(skel_io.write_template(skel_io.read_template(samples / "template.usda"),
+                                              out / "template.usdc"))
+    except InputError as exc:
+        raise InputError(f"step failed: copying the template to {out / 'template.usdc'}: {exc}") from None
     examples = str(samples / "examples_female.usdc")
     if args.template:
         from ..usdio.surface_map import read_surface_maps

@@ -368,6 +368,9 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
             remap = np.array([lookup[str(j)] for j in mesh_joints], dtype=np.int32)
         except KeyError as exc:
             raise UsdFormatError(f"{where}: {mesh.GetPath()} skel:joints names {exc} which the skeleton lacks") from None
+        if ji.size and (ji.min() < 0 or ji.max() >= len(remap)):
+            raise UsdFormatError(f"{where}: {mesh.GetPath()} has joint indices outside 0..{len(remap) - 1} "
+                                 f"(its skel:joints)")
         ji = remap[ji]
     if ji.size and (ji.min() < 0 or ji.max() >= rig.n_joints):
         raise UsdFormatError(f"{where}: {mesh.GetPath()} has joint indices outside 0..{rig.n_joints - 1}")
