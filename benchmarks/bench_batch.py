@@ -29,7 +29,7 @@ if __name__ == "__main__":
         lines = ["command,model,body,name,variants,out"]
         for i in range(a.jobs):
             lines.append(f"modify,{model},{SAMPLE / 'examples_female.usdc'},female_{i % 60:03d},"
-                         f"heavy:fat_percent=30;slim:fat_percent=22;tall:stature_cm=165,job{i:03d}.usda")
+                         f"heavy:fat_percent=30;slim:fat_percent=22;tall:stature_cm=165,job{i:03d}.usdc")
         manifest = d / "jobs.csv"
         manifest.write_text("\n".join(lines) + "\n")
 

@@ -68,7 +68,7 @@ def test_batch_outputs_failures_and_stamp(tmp_path, female_model_path, client, c
 
     manifest = _manifest(tmp_path / "jobs.csv", _rows(str(female_model_path)))
     out = tmp_path / "out"
-    rc, doc = _batch([str(manifest), "--out", str(out)], client, capsys)
+    rc, doc = _batch([str(manifest), "--format", "usda", "--out", str(out)], client, capsys)  # text, on request
     assert rc == 1 and doc["schema"] == "usdbody.batch/1"
     status = {j["name"]: j for j in doc["jobs"]}
     assert [status[n]["status"] for n in ("female_003", "female_005", "average30")] == ["ok"] * 3, status["female_005"]["message"]
@@ -92,20 +92,27 @@ def test_batch_outputs_failures_and_stamp(tmp_path, female_model_path, client, c
 
 def test_resume_after_interrupted_run(tmp_path, female_model_path, client, capsys):
     manifest = _manifest(tmp_path / "jobs.csv", _rows(str(female_model_path))[:2] + _rows(str(female_model_path))[3:4])
-    out = tmp_path / "out"
+    out = tmp_path / "out"  # the default format, crate files
     rc, first = _batch([str(manifest), "--out", str(out)], client, capsys)
     assert rc == 0 and first["ok"] == 3
-    kept = (out / "female_003.usda").stat().st_mtime_ns
+    kept = (out / "female_003.usdc").stat().st_mtime_ns
     # What a killed run leaves: one output missing with its temp file behind, one torn file.
-    os.replace(out / "female_005.usda", out / ".female_005.abc123.usda")
-    text = (out / "average30.usda").read_bytes()
-    (out / "average30.usda").write_bytes(text[: len(text) // 3])
+    os.replace(out / "female_005.usdc", out / ".female_005.abc123.usdc")
+    text = (out / "average30.usdc").read_bytes()
+    (out / "average30.usdc").write_bytes(text[: len(text) // 3])
     rc, doc = _batch([str(manifest), "--resume", "--out", str(out)], client, capsys)
     assert rc == 0
     assert {j["name"]: j["status"] for j in doc["jobs"]} == {"female_003": "skipped", "female_005": "ok",
                                                              "average30": "ok"}
-    assert (out / "female_003.usda").stat().st_mtime_ns == kept
-    assert (out / "average30.usda").read_bytes() == text  # rewritten whole, byte for byte
+    assert (out / "female_003.usdc").stat().st_mtime_ns == kept
+    assert (out / "average30.usdc").read_bytes() == text  # rewritten whole, byte for byte
+    try:
+        from test_nvidia_validate import nvidia
+    except pytest.skip.Exception:
+        nvidia = None  # the validate extra is not installed
+    for name in ("female_003.usdc", "average30.usdc") if nvidia else ():
+        failures, warnings, report = nvidia(out / name)
+        assert (failures, warnings) == (0, 0), report[-3000:]
     # A changed row (another target) has another hash: resume runs it again.
     manifest.write_text(manifest.read_text().replace("fat_percent=20", "fat_percent=21"))
     rc, doc = _batch([str(manifest), "--resume", "--out", str(out)], client, capsys)
@@ -133,7 +140,7 @@ def test_register_rows(tmp_path, client, capsys):
     manifest = _manifest(tmp_path / "scans.csv", [{"command": "register", "body": "scan_anna", "template": "template"}])
     rc, doc = _batch([str(manifest), "--out", str(tmp_path / "o")], client, capsys)
     assert rc == 0 and doc["jobs"][0]["status"] == "ok", doc["jobs"][0]["message"]
-    bodies = examples_io.read_examples(tmp_path / "o" / "scan_anna.usda")  # the body column's stem
+    bodies = examples_io.read_examples(tmp_path / "o" / "scan_anna.usdc")  # the body column's stem
     assert list(bodies.names) == ["anna"] and bodies.provenance[0]["source_file"].endswith("anna.ply")
 
 

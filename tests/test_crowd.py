@@ -68,7 +68,10 @@ def test_people_are_distinct_measured_and_valid(small_crowd, female_model, sampl
         assert np.all(np.abs(measured - drawn) <= tol * 1.5), (measured, drawn)
     for r in rows[:3]:
         assert not [f for f in validate_file(small_crowd / r["file"]) if f.severity == "error"], r["file"]
-    text = (small_crowd / "person_000.usda").read_text()
+    from pxr import Sdf
+
+    assert rows[0]["file"] == "person_000.usdc"  # crate files by default
+    text = Sdf.Layer.OpenAsAnonymous(str(small_crowd / "person_000.usdc")).ExportToString()
     assert 'variantSet "bodyShape"' in text and '"heavy"' in text and "skel:skeleton" in text
     png = (small_crowd / "contact_sheet.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
@@ -82,8 +85,8 @@ def test_seed_gives_the_same_people(small_crowd, female_model_path, client, caps
                     "--seed", "5", "--variant", "heavy:fat_percent=34", "--out", str(tmp_path / "b")],
                    client, capsys)
     for i in range(3):
-        assert (tmp_path / "a" / f"person_{i:03d}.usda").read_bytes() == \
-            (tmp_path / "b" / f"person_{i:03d}.usda").read_bytes()
+        assert (tmp_path / "a" / f"person_{i:03d}.usdc").read_bytes() == \
+            (tmp_path / "b" / f"person_{i:03d}.usdc").read_bytes()
     for f in ("index.csv", "contact_sheet.png"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
     assert other["seed"] == 5
@@ -132,3 +135,11 @@ def test_distribution_file_and_bad_input(tmp_path, female_model, female_model_pa
     f.write_text("parameter,mean,sd,fat_percent\nfat_percent,27,4,1\nstature_cm,162,6,1.5\n")
     assert_cli_fails(["crowd", female_model_path, "--count", "2", "--distribution", f, "--out", out], out,
                      capsys, "survey.csv line 3", "[-1, 1]")
+
+
+def test_people_pass_nvidias_asset_validator(small_crowd):
+    pytest.importorskip("usd_validation_nvidia")
+    from test_nvidia_validate import nvidia
+
+    failures, warnings, text = nvidia(small_crowd / "person_000.usdc")
+    assert (failures, warnings) == (0, 0), text[-3000:]

@@ -9,7 +9,7 @@ from pathlib import Path
 from .manifest import Job, job_of, provenance, read_rows
 
 
-def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usda") -> tuple:
+def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tuple:
     """(jobs, models): every manifest row as a Job (error set when it cannot run, digest when it
     can), ``status`` preset to "skipped" for finished outputs under --resume; models maps a model
     key to (model path, template path) for the broadcast."""
@@ -108,7 +108,7 @@ def run_job(job: dict, loaded) -> dict:
     return guarded(work)
 
 
-def run_batch(manifest, out_dir, client, resume: bool = False, progress=None, suffix: str = ".usda") -> dict:
+def run_batch(manifest, out_dir, client, resume: bool = False, progress=None, suffix: str = ".usdc") -> dict:
     """Plan and run a manifest on ``client`` (a dask Client, or a callable returning a context manager
     that yields one, entered only when some job needs to run); the summary {"jobs": [...], "ok",
     "failed", "skipped"}."""

@@ -135,7 +135,7 @@ def _stem(value: str) -> str:
     return Path(value).stem
 
 
-def job_of(row: dict, number: int, base: Path, suffix: str = ".usda") -> Job:
+def job_of(row: dict, number: int, base: Path, suffix: str = ".usdc") -> Job:
     """The Job of manifest row ``number`` (1-based, header not counted); job.error says why it cannot run."""
     command = row.get("command", "").strip().lower()
     name = row.get("name", "").strip()

@@ -5,7 +5,7 @@ from __future__ import annotations
 NAME = "batch"
 HELP = "run many modify / synthesize / register jobs from a CSV or JSON manifest on Dask (local or a farm)"
 DESCRIPTION = """Run one job per manifest row on dask.distributed and write one output per row,
-DIR/<name or body stem>.usda (column `out` picks another name; --format usdc for binary).
+DIR/<name or body stem>.usdc (column `out` picks another name; --format usda for text).
 
 MANIFEST is a CSV file with a header row (or a JSON list of objects with the same keys):
   command   modify, synthesize or register
@@ -37,7 +37,8 @@ def add_arguments(p):
     g.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://farm-head:8786")
     g.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: CPU count, at most 8)")
     p.add_argument("--resume", action="store_true", help="skip rows whose output exists with the same provenance hash")
-    p.add_argument("--format", choices=("usda", "usdc"), default="usda", help="output format (default usda)")
+    p.add_argument("--format", choices=("usdc", "usda"), default="usdc",
+                   help="output format: usdc (crate, default: large arrays belong in crate files) or usda (text)")
     p.add_argument("--progress", action="store_true", default=None, help="draw the progress bar even when stderr is not a terminal")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     from ..jsonout import add_json_argument

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 NAME = "crowd"
 HELP = "make N distinct rigged people from a parameter distribution (survey table or --set MEAN±SD)"
-DESCRIPTION = """Make --count distinct people, one rigged, animatable asset each (DIR/<prefix>_NNN.usda),
+DESCRIPTION = """Make --count distinct people, one rigged, animatable asset each (DIR/<prefix>_NNN.usdc;
+--format usda for text),
 plus DIR/index.csv (each person's drawn and measured parameters) and DIR/contact_sheet.png.
 
 Each person gets parameters drawn from a distribution: the model's own sample (calibrated means and
@@ -38,6 +39,8 @@ def add_arguments(p):
     p.add_argument("--sex", choices=("female", "male"), help="the people's sex when the model's examples are of both")
     p.add_argument("--prefix", default="person", help="file and SkelRoot name prefix (default person)")
     p.add_argument("--template", metavar="T", type=input_path, help="template asset (default: the one the model references)")
+    p.add_argument("--format", choices=("usdc", "usda"), default="usdc",
+                   help="the people's files: usdc (crate, default: large arrays belong in crate files) or usda (text)")
     s = p.add_mutually_exclusive_group()
     s.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://farm-head:8786")
     s.add_argument("--workers", type=int, metavar="N", help="LocalCluster worker processes (default: CPU count, at most 8)")
@@ -92,16 +95,17 @@ def run(args, client=None) -> int:
     out = open_out_dir(args.out)
     width = max(3, len(str(args.count - 1)))
     people = [f"{args.prefix}_{i:0{width}d}" for i in range(args.count)]
+    files = [f"{n}.{args.format}" for n in people]
     jobs = [{"name": n, "x": x[i], "r": r[i], "sex": sex, "specs": specs, "exact": bool(args.exact),
-             "out": str(out / f"{n}.usda"), "model": str(args.model), "shared": "model", "return_points": True}
-            for i, n in enumerate(people)]
+             "out": str(out / f), "model": str(args.model), "shared": "model", "return_points": True}
+            for i, (n, f) in enumerate(zip(people, files))]
     with (contextlib.nullcontext(client) if client is not None else dask_client(args.scheduler, args.workers)) as c:
         results = run_jobs(c, person_job, jobs, {"model": (model, template, template_path)}, args.progress, "crowd")
     failed = [(n, res["message"]) for n, res in zip(people, results) if res["status"] != "ok"]
     if failed:
         raise ComputationError(f"{len(failed)} of {args.count} people failed; {failed[0][0]}: {failed[0][1]}")
     measured = np.array([res["measured"]["original"] for res in results])
-    write_index(out / "index.csv", people, params, x, measured, [f"{n}.usda" for n in people])
+    write_index(out / "index.csv", people, params, x, measured, files)
     sheet = out / "contact_sheet.png"
     write_contact_sheet(sheet, template, people, [res["points"] for res in results])
     seconds = round(time.perf_counter() - t0, 2)
@@ -113,8 +117,8 @@ def run(args, client=None) -> int:
                    distribution=[{"name": p, "mean": m, "sd": s} for p, m, s in zip(params, dist.means, dist.sds)],
                    measured=[{"name": p, "mean": float(measured[:, i].mean()), "sd": float(measured[:, i].std(ddof=1))
                               if args.count > 1 else None} for i, p in enumerate(params)],
-                   people=[{"name": n, "file": str(out / f"{n}.usda"), "seconds": res["seconds"]}
-                           for n, res in zip(people, results)])
+                   people=[{"name": n, "file": str(out / f), "seconds": res["seconds"]}
+                           for n, f, res in zip(people, files, results)])
         return 0
     print(f"{out}: {args.count} {sex} people, index.csv, contact_sheet.png ({seconds:.1f} s)")
     for i, p in enumerate(params):
