@@ -17,9 +17,16 @@ def example_names(stage) -> list:
 
 
 def iter_chunks(paths, template, size: int):
-    """Yield (BodySet of at most ``size`` bodies, file path) over every body of every file."""
+    """Yield (BodySet of at most ``size`` bodies, file path) over every body of every file.
+
+    The file is opened again for each chunk and closed after it: a crate file is memory-mapped,
+    and the pages a chunk's points were read from stay resident while its layer is open, so a
+    stage kept open for the whole file would grow with the file, not with the chunk.
+    """
     for path in paths:
-        stage = stage_io.open_stage(path)
-        names = example_names(stage)
+        names = example_names(stage_io.open_stage(path))
         for start in range(0, len(names), size):
-            yield examples_from_stage(stage, template, names[start:start + size]), str(path)
+            stage = stage_io.open_stage(path)
+            bodies = examples_from_stage(stage, template, names[start:start + size])
+            del stage
+            yield bodies, str(path)
