@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from usdbody import bodyvector as bvm
-from usdbody import jointregressor as jr
-from usdbody.makehuman import MakeHumanSource, build_template
-from usdbody.makehuman_population import sample_population
+from usdbody.method import bodyvector as bvm
+from usdbody.method import jointregressor as jr
+from usdbody.makehuman.source.source import MakeHumanSource, build_template
+from usdbody.makehuman.source.population import sample_population
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -66,7 +66,7 @@ def main() -> None:
           lambda: [bvm.decompose(rigged, q) for q in men.points])
 
     try:
-        from usdbody.pca import GroupedPCA
+        from usdbody.method.pca import GroupedPCA
     except ImportError:
         GroupedPCA = None
     if GroupedPCA is not None:

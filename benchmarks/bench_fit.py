@@ -31,9 +31,9 @@ def run(cmd, env=None) -> float:
 
 
 def in_process() -> None:
-    from usdbody.anthropometry import measure
-    from usdbody.bodyvector import decompose
-    from usdbody.pca import GroupedPCA
+    from usdbody.method.anthropometry import measure
+    from usdbody.method.bodyvector import decompose
+    from usdbody.method.pca import GroupedPCA
     from usdbody.usdio import examples as examples_io
     from usdbody.usdio import skel as skel_io
 

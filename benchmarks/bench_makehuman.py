@@ -2,7 +2,7 @@
 
 Targets: base.obj parse well under 1 s; template build about 1 s; 60 bodies in a few
 seconds. Also prints, per sex, the statistics the population must satisfy (stature
-span and bounds, closest pair, slider correlation, and, when usdbody.anthropometry is
+span and bounds, closest pair, slider correlation, and, when usdbody.method.anthropometry is
 importable, the Hodgdon fat % span).
 Run: python benchmarks/bench_makehuman.py [--source DIR] [--count 60] [--female-seed 1] [--male-seed 2]
 """
@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from usdbody.makehuman import MakeHumanSource, build_template
-from usdbody.makehuman_files import read_obj
-from usdbody.makehuman_population import sample_population
+from usdbody.makehuman.source.source import MakeHumanSource, build_template
+from usdbody.makehuman.source.files import read_obj
+from usdbody.makehuman.source.population import sample_population
 
 
 def _best(f, repeat=3):
@@ -46,7 +46,7 @@ def main() -> None:
               f"dropped weight share {rep.dropped_weight_share:.5f})")
 
     try:
-        from usdbody.anthropometry import measure
+        from usdbody.method.anthropometry import measure
     except ImportError:
         measure = None
     src = MakeHumanSource(args.source)

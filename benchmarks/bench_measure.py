@@ -1,4 +1,4 @@
-"""Times usdbody.anthropometry.measure on 60 MakeHuman bodies (target: at most 2 s). Plain script.
+"""Times usdbody.method.anthropometry.measure on 60 MakeHuman bodies (target: at most 2 s). Plain script.
 
 Bodies: 30 women and 30 men with random macro sliders (weight and muscle 0..1, adult ages,
 heights 0.2..0.8), built from ``$USDBODY_MAKEHUMAN`` or the vendored sample_assets/makehuman.
@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from usdbody.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
-from usdbody.makehuman import MakeHumanSource, Macros
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
+from usdbody.makehuman.source.source import MakeHumanSource, Macros
 
 
 def population(source: MakeHumanSource, n: int, seed: int):

@@ -1,4 +1,4 @@
-"""Times usdbody.preview.render_views on 6 body variants x 2 views (plain script, prints timings).
+"""Times usdbody.render.preview.render_views on 6 body variants x 2 views (plain script, prints timings).
 
 Uses the MakeHuman base mesh (``$USDBODY_MAKEHUMAN`` or the vendored sample_assets/makehuman) when
 present, otherwise a generated lumpy sphere of the same triangle budget.
@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from usdbody.preview import PreviewBody, render_views, write_png
+from usdbody.render.preview import PreviewBody, render_views, write_png
 
 N_BODY = 13380  # MakeHuman body vertices; the rest are helpers
 

@@ -15,9 +15,9 @@ import warnings
 
 import numpy as np
 
-from usdbody.calibration import CalibrationWarning, calibrate
-from usdbody.pca import GroupedPCA
-from usdbody.regression import fit_parameters, prune
+from usdbody.method.calibration import CalibrationWarning, calibrate
+from usdbody.method.pca import GroupedPCA
+from usdbody.method.regression import fit_parameters, prune
 from usdbody.types import BodyVectors
 
 

@@ -24,10 +24,10 @@ def worker() -> None:
 
     from _common import SAMPLE, best_of
     import usdbody
-    from usdbody.bodyvector import rebind
+    from usdbody.method.bodyvector import rebind
     from usdbody.commands.rig import rig_loaded
-    from usdbody.model import BodyShapeModel
-    from usdbody.modifier import BodyModifier, measure_params
+    from usdbody.method.model import BodyShapeModel
+    from usdbody.method.modifier import BodyModifier, measure_params
     from usdbody.usdio import examples as examples_io
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.bodies import LoadedBody

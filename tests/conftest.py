@@ -14,7 +14,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np
 import pytest
 
-from usdbody.skinning import local_from_world
+from usdbody.method.skinning import local_from_world
 from usdbody.types import Rig, Template
 
 REPO = Path(__file__).resolve().parent.parent

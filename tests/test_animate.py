@@ -8,10 +8,10 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel
 
 from conftest import SAMPLE, make_tiny_template
 from test_motion import bvh_text, rig_motion
-from usdbody.bodyvector import rebind
+from usdbody.method.bodyvector import rebind
 from usdbody.cli import main
 from usdbody.motion import retarget
-from usdbody.skinning import forward_kinematics, skin_pose
+from usdbody.method.skinning import forward_kinematics, skin_pose
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio import variants as variants_io
 from usdbody.usdio.animation import usd_skinned_points
@@ -247,7 +247,7 @@ def test_export_variant_flattens_one_animated_variant(tiny_files, capsys):
 
 @pytest.fixture(scope="module")
 def human_template():
-    from usdbody.makehuman import MakeHumanSource, build_template
+    from usdbody.makehuman.source.source import MakeHumanSource, build_template
 
     return build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")[0]
 

@@ -1,4 +1,4 @@
-"""Tests of usdbody.anthropometry against independent truths: the Hodgdon equations' own
+"""Tests of usdbody.method.anthropometry against independent truths: the Hodgdon equations' own
 numbers, closed-form perimeters of analytic meshes, invariances, and MakeHuman's weight slider."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usdbody.anthropometry import (
+from usdbody.method.anthropometry import (
     GIRTH_NAMES,
     MEASUREMENT_FIELDS,
     Landmarks,
@@ -202,7 +202,7 @@ def _makehuman_root(*needed):
 
 @pytest.fixture(scope="module")
 def mh():
-    from usdbody.makehuman import MakeHumanSource, Macros
+    from usdbody.makehuman.source.source import MakeHumanSource, Macros
 
     src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET))
     mesh = src.base_mesh()
@@ -292,8 +292,8 @@ def test_body_errors_name_the_body(mh):
 
 
 def test_population_sample_sets_span_the_fat_ranges():
-    from usdbody.makehuman import MakeHumanSource
-    from usdbody.makehuman_population import sample_population
+    from usdbody.makehuman.source.source import MakeHumanSource
+    from usdbody.makehuman.source.population import sample_population
 
     src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET, "targets/target.json"))
     mesh = src.base_mesh()
@@ -305,7 +305,7 @@ def test_population_sample_sets_span_the_fat_ranges():
 
 
 def test_loop_running_into_an_excluded_part_is_flagged_open():
-    from usdbody.anthropometry import _cut, _region_mesh
+    from usdbody.method.anthropometry import _cut, _region_mesh
 
     pts, c, f = tube(ellipse(0.1, 0.1, 64), np.linspace(-0.1, 0.1, 11))
     # Exclude a flank of the tube's upper half, as an arm is excluded at the armpit.

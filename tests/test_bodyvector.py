@@ -1,4 +1,4 @@
-"""Tests of usdbody.bodyvector: decomposition, reconstruction, joint placement, rebinding."""
+"""Tests of usdbody.method.bodyvector: decomposition, reconstruction, joint placement, rebinding."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usdbody import bodyvector as bvm
+from usdbody.method import bodyvector as bvm
 from usdbody.errors import InputError, TopologyError, UsdFormatError
-from usdbody.skinning import forward_kinematics, skin_pose
+from usdbody.method.skinning import forward_kinematics, skin_pose
 from usdbody.types import JointRegressor, Rig, Template
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,7 +63,7 @@ def synthetic_template(seed: int = 0, n: int = 1500, regressor: bool = False) ->
     w = np.take_along_axis(logits, order, 1)
     w /= w.sum(1, keepdims=True)
     idx = np.asarray(weighted)[order]
-    from usdbody.skinning import local_from_world
+    from usdbody.method.skinning import local_from_world
 
     rig = Rig(names, parents, bind, local_from_world(bind, parents))
     nv = points.shape[0]
@@ -280,9 +280,9 @@ def mh():
     root = _makehuman_root()
     if root is None:
         pytest.skip("no sample assets and no MakeHuman folder with full targets")
-    from usdbody import jointregressor as jr
-    from usdbody.makehuman import MakeHumanSource, build_template
-    from usdbody.makehuman_population import sample_population
+    from usdbody.method import jointregressor as jr
+    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source.population import sample_population
 
     source = MakeHumanSource(root)
     template, _ = build_template(source)

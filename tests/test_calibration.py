@@ -1,4 +1,4 @@
-"""Tests of usdbody.calibration against closed forms and statsmodels' WLS."""
+"""Tests of usdbody.method.calibration against closed forms and statsmodels' WLS."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 import scipy.optimize
 import statsmodels.api as sm
 
-from usdbody.calibration import (
+from usdbody.method.calibration import (
     CalibrationConstraint,
     CalibrationWarning,
     calibrate,
@@ -22,7 +22,7 @@ from usdbody.errors import CalibrationError, InputError, ParameterError
 
 # With r = -0.6 and n = 60 the least-norm weights of the extreme bodies go negative
 # (as the warning says); tests that expect a warning use pytest.warns explicitly.
-pytestmark = pytest.mark.filterwarnings("ignore::usdbody.calibration.CalibrationWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::usdbody.method.calibration.CalibrationWarning")
 
 
 def skewed_female_sample(n=60, seed=2003, rho=-0.6, skew=0.5):

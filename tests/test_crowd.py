@@ -50,7 +50,7 @@ def _points(path, variant="original"):
 
 
 def test_people_are_distinct_measured_and_valid(small_crowd, female_model, sample_template):
-    from usdbody.modifier import measure_params
+    from usdbody.method.modifier import measure_params
     from usdbody.usdio.validate import validate_file
 
     rows = list(csv.DictReader(open(small_crowd / "index.csv")))

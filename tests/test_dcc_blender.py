@@ -11,9 +11,9 @@ import pytest
 from pxr import Usd, UsdGeom, UsdSkel
 
 from conftest import REPO, SAMPLE
-from usdbody.anthropometry import MEASUREMENT_FIELDS
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS
 from usdbody.cli import main
-from usdbody.modifier import TOLERANCES
+from usdbody.method.modifier import TOLERANCES
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.animation import usd_skinned_points
 

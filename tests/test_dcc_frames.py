@@ -15,8 +15,8 @@ from scipy.spatial.transform import Rotation
 from conftest import SAMPLE, assert_cli_fails
 from usdbody.cli import main
 from usdbody.meshfiles import write_obj
-from usdbody.modifier import TOLERANCES
-from usdbody.skinning import local_from_world
+from usdbody.method.modifier import TOLERANCES
+from usdbody.method.skinning import local_from_world
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.animation import usd_skinned_points
 

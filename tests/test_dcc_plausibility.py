@@ -90,7 +90,7 @@ def test_measurement_ranges_are_checked_field_by_field():
 
 
 def test_check_measurements_names_the_body(sample_template, female_set, faces):
-    from usdbody.anthropometry import measure
+    from usdbody.method.anthropometry import measure
 
     pts = np.stack([female_set.points[0], female_set.points[1] * np.array([1.0, 1.0, 30.0])])
     m = measure(pts, faces["counts"], faces["indices"], ["female"] * 2, names=["a", "b"])

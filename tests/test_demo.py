@@ -29,7 +29,7 @@ def test_demo_shows_two_different_women_with_ordered_variants(tmp_path, capsys):
     import json
 
     from usdbody.commands.demo import contrasting_bodies, variant_targets
-    from usdbody.guards import WARN_SDS, target_sds
+    from usdbody.method.guards import WARN_SDS, target_sds
     from usdbody.usdio.model import read_model
 
     model_path = tmp_path / "m.usdc"

@@ -35,7 +35,7 @@ def test_posed_frame_matches_numpy_skinning(tmp_path, walked, sample_template):
     from pxr import Usd, UsdSkel
 
     from usdbody.meshfiles import read_mesh_points
-    from usdbody.skinning import skin_pose
+    from usdbody.method.skinning import skin_pose
 
     out = tmp_path / "posed.obj"
     assert main(["export-mesh", str(walked), "--posed", "6", "--out", str(out)]) == 0
@@ -70,7 +70,7 @@ def test_a_variant_rest_and_posed(tmp_path, female_model_path, sample_template):
     from pxr import Usd, UsdSkel
 
     from usdbody.meshfiles import read_mesh_points
-    from usdbody.skinning import skin_pose
+    from usdbody.method.skinning import skin_pose
     from usdbody.usdio.bodies import read_variant
 
     shapes, walk = tmp_path / "s.usda", tmp_path / "w.usda"

@@ -117,7 +117,7 @@ def fresh(tmp_path_factory, name: str):
 def expect_usdbody_error(fn, *args, allowed=UsdBodyError, **kwargs):
     """Call ``fn``: its result, or None when it raised ``allowed``. Any other exception fails the test, and
     so does a RuntimeWarning (numpy overflow, invalid value), which the CLI would print as noise."""
-    from usdbody.calibration import CalibrationWarning
+    from usdbody.method.calibration import CalibrationWarning
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
@@ -167,7 +167,7 @@ TARGET_LINE = st.tuples(st.integers(-5, 20_000) | NASTY_NUMBERS,
 @given(rows=st.lists(TARGET_LINE, max_size=12), comment=st.booleans(), gz=st.booleans(),
        corrupt=st.booleans(), data=st.data())
 def test_makehuman_targets(tmp_path_factory, rows, comment, gz, corrupt, data):
-    from usdbody.makehuman_files import read_target
+    from usdbody.makehuman.source.files import read_target
 
     text = ("# fuzz\n" if comment else "") + "\n".join(" ".join(str(v) for v in r) for r in rows) + "\n"
     raw = text.encode()
@@ -194,7 +194,7 @@ JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**40, 2**40) | st.
 @given(raw=JSON | st.dictionaries(st.sampled_from(["body", "helper-tongue", "joint-pelvis"]),
                                   st.lists(st.lists(st.integers(-3, 2**62), min_size=0, max_size=3), max_size=3)))
 def test_makehuman_vertex_group_json(tmp_path_factory, raw):
-    from usdbody.makehuman_files import _groups_from_ranges
+    from usdbody.makehuman.source.files import _groups_from_ranges
 
     groups = expect_usdbody_error(_groups_from_ranges, raw, tmp_path_factory.getbasetemp() / "groups.json",
                                   allowed=InputError)
@@ -205,7 +205,7 @@ def test_makehuman_vertex_group_json(tmp_path_factory, raw):
 @examples(300)
 @given(data=mutated_bytes(json.dumps({"body": [[0, 7]], "joint-x": [[2, 3], [5, 5]]}).encode()))
 def test_makehuman_json_bytes(tmp_path_factory, data):
-    from usdbody.makehuman_files import _groups_from_ranges, _read_json
+    from usdbody.makehuman.source.files import _groups_from_ranges, _read_json
 
     p = tmp_path_factory.getbasetemp() / "groups.json"
     p.write_bytes(data)
@@ -223,7 +223,7 @@ SMALL_OBJ = ("# cube\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 
 @examples(400)
 @given(data=mutated_bytes(SMALL_OBJ.encode()) | mutated_lines(SMALL_OBJ).map(str.encode))
 def test_makehuman_base_obj(tmp_path_factory, data):
-    from usdbody.makehuman_files import read_obj
+    from usdbody.makehuman.source.files import read_obj
 
     p = tmp_path_factory.getbasetemp() / "base.obj"
     p.write_bytes(data)
@@ -387,7 +387,7 @@ def calibration_inputs(draw):
 @examples(600)
 @given(args=calibration_inputs())
 def test_calibration(args):
-    from usdbody.calibration import calibrate
+    from usdbody.method.calibration import calibrate
 
     data, spec, bounds = args
     result = expect_usdbody_error(calibrate, data, spec, bounds)
@@ -417,7 +417,7 @@ def regression_inputs(draw):
 @examples(500)
 @given(args=regression_inputs())
 def test_regression(args):
-    from usdbody.regression import fit_wls
+    from usdbody.method.regression import fit_wls
 
     x, y, w = args
     fit = expect_usdbody_error(fit_wls, x, y, w)
@@ -427,7 +427,7 @@ def test_regression(args):
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    from usdbody.model import BodyShapeModel
+    from usdbody.method.model import BodyShapeModel
     from usdbody.usdio import examples as examples_io
     from usdbody.usdio import skel as skel_io
 
@@ -446,7 +446,7 @@ def model(tmp_path_factory):
 def test_modify_targets(model, spec, allow):
     """What `modify --variant` does with a spec before modifying: parse, fill from the source, check ranges."""
     from usdbody.limits import check_parameters
-    from usdbody.modifier import parse_variant_spec
+    from usdbody.method.modifier import parse_variant_spec
 
     m, _ = model
     base = np.array([p.mean for p in m.parameters_])
@@ -483,7 +483,7 @@ def test_modify_any_accepted_target_gives_a_finite_body(model, target):
 @given(scale=st.floats(0.25, 1.6) | EDGY, noise=st.sampled_from([0.0, 1e-3, 0.05]), bad=st.integers(-1, 13379),
        value=EDGY, axes=st.permutations([0, 1, 2]), sex=st.sampled_from(["female", "male", "other"]))
 def test_measure(model, scale, noise, bad, value, axes, sex):
-    from usdbody.anthropometry import measure
+    from usdbody.method.anthropometry import measure
     from usdbody.plausibility import check_body, check_measurements
 
     _, t = model

@@ -9,8 +9,8 @@ import pytest
 
 from conftest import SAMPLE, assert_cli_fails
 from usdbody.cli import main
-from usdbody.guards import MIN_RESIDUAL_DOF, check_identifiable, check_targets
-from usdbody.model import ParameterInfo
+from usdbody.method.guards import MIN_RESIDUAL_DOF, check_identifiable, check_targets
+from usdbody.method.model import ParameterInfo
 
 EXAMPLES = str(SAMPLE / "examples_female.usdc")
 FAT = ParameterInfo("fat_percent", "percent", 6.7, 33.0, 12.79, 3.25)  # the calibrated male model's numbers
@@ -134,7 +134,7 @@ def test_rig_json(tmp_path, capsys):
 
 
 def test_synthesize_json_and_sex(female_model_path, tmp_path, capsys, sample_template):
-    from usdbody.anthropometry import measure
+    from usdbody.method.anthropometry import measure
     from usdbody.usdio import skel as skel_io
 
     out = tmp_path / "avg.usda"
@@ -178,7 +178,7 @@ def test_mixed_sex_synthesize_asks_for_sex(tmp_path, capsys, sample_template):
 
 
 def test_plurals_and_slopes():
-    from usdbody.report import format_slope, plural
+    from usdbody.render.report import format_slope, plural
 
     assert [plural(1, "body"), plural(2, "body"), plural(1, "warning"), plural(0, "error")] == \
         ["1 body", "2 bodies", "1 warning", "0 errors"]
@@ -255,7 +255,7 @@ def test_sd_sliders_at_weight_1_are_a_one_sd_modification(ordered, female_model,
     assert info["usdbody"]["change_per_weight"] == pytest.approx(std["fat_percent"])
     # the model's own +1 SD step (modify's variant before it holds the ground contact and the
     # parameters the variant does not name, issue #16)
-    from usdbody.modifier import BodyModifier
+    from usdbody.method.modifier import BodyModifier
     from usdbody.usdio.bodies import read_variant
 
     orig_body = read_variant(stage, root, "original")
@@ -276,7 +276,7 @@ def _model_of(asset):
 
 
 def test_table_columns_have_one_precision():
-    from usdbody.report import format_table
+    from usdbody.render.report import format_table
 
     text = format_table([{"name": "a", "fat_percent": 8.5123, "hip_waist_ratio": 1.2},
                          {"name": "b", "fat_percent": 22.31, "hip_waist_ratio": 1.4567}],

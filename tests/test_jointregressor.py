@@ -1,4 +1,4 @@
-"""Tests of usdbody.jointregressor: fitting, affine invariance, errors, accuracy on MakeHuman bodies."""
+"""Tests of usdbody.method.jointregressor: fitting, affine invariance, errors, accuracy on MakeHuman bodies."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usdbody import bodyvector as bvm
-from usdbody import jointregressor as jr
+from usdbody.method import bodyvector as bvm
+from usdbody.method import jointregressor as jr
 from usdbody.errors import InputError, SkeletonMismatchError, TopologyError
 from usdbody.types import BodySet, JointRegressor, Rig, Template
 
@@ -131,8 +131,8 @@ def makehuman():
     root = _makehuman_root()
     if root is None:
         pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
-    from usdbody.makehuman import MakeHumanSource, build_template
-    from usdbody.makehuman_population import sample_population
+    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source.population import sample_population
 
     source = MakeHumanSource(root)
     template, _ = build_template(source)

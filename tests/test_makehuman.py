@@ -13,7 +13,7 @@ import pytest
 from usdbody.types import joint_identifier
 
 from usdbody.errors import ParameterError, SourceError
-from usdbody.makehuman import (
+from usdbody.makehuman.source.source import (
     Macros,
     MakeHumanSource,
     bone_matrices,
@@ -23,7 +23,7 @@ from usdbody.makehuman import (
     macro_target_weights,
     prune_weights,
 )
-from usdbody.skinning import forward_kinematics
+from usdbody.method.skinning import forward_kinematics
 
 REPO = Path(__file__).resolve().parents[1]
 CANDIDATES = [REPO / "sample_assets" / "makehuman", REPO.parent / "shared" / "makehuman"]

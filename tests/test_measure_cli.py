@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import SAMPLE, make_tiny_template
-from usdbody.anthropometry import MEASUREMENT_FIELDS, measure
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, measure
 from usdbody.cli import main
 from usdbody.meshfiles import write_obj
 from usdbody.types import BodySet

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import SAMPLE, make_tiny_template
-from usdbody.calibration import weighted_slope
+from usdbody.method.calibration import weighted_slope
 from usdbody.cli import main
-from usdbody.model import BodyShapeModel
+from usdbody.method.model import BodyShapeModel
 from usdbody.types import BodySet
 from usdbody.usdio import examples as examples_io
 from usdbody.usdio import skel as skel_io
@@ -99,8 +99,8 @@ def test_bad_fits_exit_2_and_write_nothing(tmp_path, capsys, sample_template, fe
 
 
 def test_pca_on_sixty_examples_prints_components_and_round_trips(sample_template, female_set):
-    from usdbody.bodyvector import decompose
-    from usdbody.pca import GroupedPCA
+    from usdbody.method.bodyvector import decompose
+    from usdbody.method.pca import GroupedPCA
 
     bv = decompose(sample_template, female_set.points)
     pca = GroupedPCA().fit(bv)

@@ -9,7 +9,7 @@ import pytest
 from pxr import Usd
 
 from conftest import SAMPLE, make_tiny_template
-from usdbody.anthropometry import measure
+from usdbody.method.anthropometry import measure
 from usdbody.cli import main
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.animation import usd_skinned_points

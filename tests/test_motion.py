@@ -12,14 +12,14 @@ from scipy.spatial.transform import Rotation
 from conftest import REPO, SAMPLE, random_pose, same_text_but_rounding
 from usdbody import motion as mo
 from usdbody.errors import InputError, ParameterError
-from usdbody.skinning import forward_kinematics
+from usdbody.method.skinning import forward_kinematics
 
 TPOSE = SAMPLE / "makehuman" / "poses" / "game_engine_fk" / "t-pose.json"
 
 
 @pytest.fixture(scope="session")
 def human_rig():
-    from usdbody.makehuman import MakeHumanSource, build_template
+    from usdbody.makehuman.source.source import MakeHumanSource, build_template
 
     template, _ = build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")
     return template.rig

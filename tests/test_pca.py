@@ -1,4 +1,4 @@
-"""Tests of usdbody.pca against eigen-decompositions of the covariance and exact round trips."""
+"""Tests of usdbody.method.pca against eigen-decompositions of the covariance and exact round trips."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usdbody.errors import ParameterError, SkeletonMismatchError, TopologyError
-from usdbody.pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup, check_groups, flatten, unflatten
+from usdbody.method.pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup, check_groups, flatten, unflatten
 from usdbody.types import BodyVectors
 
 

@@ -10,9 +10,9 @@ import statsmodels.api as sm
 
 from conftest import SAMPLE
 from usdbody.cli import main
-from usdbody.model import BodyShapeModel, vertex_metric
-from usdbody.personal import cross_validate, fit_person_terms
-from usdbody.regression import fit_wls
+from usdbody.method.model import BodyShapeModel, vertex_metric
+from usdbody.method.personal import cross_validate, fit_person_terms
+from usdbody.method.regression import fit_wls
 from usdbody.types import BodySet
 from usdbody.usdio import examples as examples_io
 from usdbody.usdio import skel as skel_io
@@ -149,8 +149,8 @@ def test_evaluate_loo_matches_refits_by_hand(data, tmp_path, capsys):
 
 
 def test_modify_holds_ground_and_unnamed_parameters_without_exact(data):
-    from usdbody.bodyvector import rig_body
-    from usdbody.modifier import TOLERANCES, BodyModifier, measure_params
+    from usdbody.method.bodyvector import rig_body
+    from usdbody.method.modifier import TOLERANCES, BodyModifier, measure_params
 
     template, sub, model, _, _ = data
     body = sub.points[N - 1]
@@ -193,8 +193,8 @@ def test_bad_settings_and_evaluate_usage_are_refused(data, tmp_path, capsys):
 
 
 def test_holding_that_cannot_converge_keeps_the_closest_iterate(data, monkeypatch):
-    import usdbody.modifier as modifier
-    from usdbody.bodyvector import rig_body
+    import usdbody.method.modifier as modifier
+    from usdbody.method.bodyvector import rig_body
     from usdbody.errors import ComputationError
 
     template, sub, model, _, _ = data

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usdbody import preview as pv
-from usdbody._font import GLYPH_H, GLYPHS, text_mask
+from usdbody.render import preview as pv
+from usdbody.render._font import GLYPH_H, GLYPHS, text_mask
 from usdbody.errors import OutputError, ParameterError
-from usdbody.preview import PreviewBody, encode_png, rasterise, render_views, triangulate, write_png
+from usdbody.render.preview import PreviewBody, encode_png, rasterise, render_views, triangulate, write_png
 
 BG = tuple(np.round(pv.BACKGROUND * 255).astype(int))
 

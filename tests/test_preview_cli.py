@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from conftest import SAMPLE, rot
-from usdbody import preview as pv
+from usdbody.render import preview as pv
 from usdbody.cli import main
 
 BG = np.round(pv.BACKGROUND * 255).astype(np.uint8)
@@ -174,7 +174,7 @@ def test_frame_poses_with_usdskel(assets, tiny_template):
 def test_frame_on_every_variant_uses_each_variants_mesh(assets, tiny_template, tmp_path):
     """Each variant posed by UsdSkel equals usdbody's own linear blend skinning of that variant's mesh."""
     from usdbody.commands.preview import load_preview_bodies
-    from usdbody.skinning import skin_pose
+    from usdbody.method.skinning import skin_pose
 
     bodies = load_preview_bodies(_args(assets["animated"], frame=5))[0]
     scales = {"original": (1.0, 1.0), "wide": (1.8, 1.0), "narrow": (0.6, 1.0), "tall": (1.0, 1.4)}
@@ -267,7 +267,7 @@ def test_unweighted_root_joint_is_not_drawn(tmp_path):
 
     from conftest import SAMPLE
     from usdbody.commands.preview import load_preview_bodies
-    from usdbody.preview import draw_skeleton
+    from usdbody.render.preview import draw_skeleton
 
     args = SimpleNamespace(file=str(SAMPLE / "template.usda"), body=None, prim=None, variant=None,
                            all_variants=False, variant_set="bodyShape", frame=None, joints=True)

@@ -4,7 +4,7 @@ Scans: voxel remesh (8 mm here for speed; 4 mm in the opt-in run and the benchma
 smoothing, 0.7 mm noise along the normals, no soles, a 3.5 cm hole, shuffled vertices, random
 heading and place on the floor. One scan also lacks the top of its head; one has both arms raised
 by 8 degrees (posed with usdbody's own rig and UsdSkel-convention skinning). Truth is compared
-after a rigid alignment (Kabsch) only; measurements come from usdbody.anthropometry on both bodies.
+after a rigid alignment (Kabsch) only; measurements come from usdbody.method.anthropometry on both bodies.
 
 Budget: about 35 s on an idle 2-core machine. `pytest -m slow tests/test_register.py` runs 6 more
 bodies (women and men) at 4 mm instead.
@@ -21,10 +21,10 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from conftest import SAMPLE
-from usdbody.anthropometry import measure
+from usdbody.method.anthropometry import measure
 from usdbody.cli import main
-from usdbody.makehuman import MakeHumanSource
-from usdbody.makehuman_population import sample_population
+from usdbody.makehuman.source.source import MakeHumanSource
+from usdbody.makehuman.source.population import sample_population
 from usdbody.registration.synthetic import make_scan, raise_arms
 from usdbody.usdio import examples as examples_io
 from usdbody.usdio import skel as skel_io

@@ -40,7 +40,7 @@ def test_posing_matches_usdskel_skinning_of_the_rigged_body(template, women):
         up = 1.0 if centres[names.index(f"hand_{side}"), 0] > centres[j, 0] else -1.0
         local[j] = rotation_matrix(np.array([0.0, 0.0, np.radians(8.0) * up]))
     posed, (a, b, *_rest) = skin.pose(body, local)
-    reference = raise_arms(template, body, 8.0)  # usdbody.bodyvector.rig_body + usdbody.skinning
+    reference = raise_arms(template, body, 8.0)  # usdbody.method.bodyvector.rig_body + usdbody.method.skinning
     assert np.abs(posed - reference).max() < 1e-9
     assert np.abs(skin.unpose(posed, a, b) - body).max() < 1e-9
 

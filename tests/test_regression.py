@@ -1,4 +1,4 @@
-"""Tests of usdbody.regression against statsmodels' WLS/OLS and closed forms."""
+"""Tests of usdbody.method.regression against statsmodels' WLS/OLS and closed forms."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import statsmodels.api as sm
 
 from usdbody.errors import ParameterError
-from usdbody.regression import (
+from usdbody.method.regression import (
     DEFAULT_PARAMETERS,
     design_matrix,
     fit_parameters,
@@ -203,7 +203,7 @@ def test_summary_lists_responses():
 
 def test_modifier_on_bodies_linear_in_the_parameters():
     """PCA -> WLS -> b' = E(x_trg) + (b − E(x_src)) -> body: exact when bodies are linear in x."""
-    from usdbody.pca import GroupedPCA
+    from usdbody.method.pca import GroupedPCA
     from usdbody.types import BodyVectors
 
     data, x, _, w = make_data(n=30, seed=21)

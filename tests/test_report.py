@@ -24,8 +24,8 @@ def _inputs():
     if tpl.is_file() and ex.is_file():
         template = skel_io.read_template(tpl)
         return template, examples_io.read_examples(ex, template), tpl
-    from usdbody.makehuman import MakeHumanSource, build_template
-    from usdbody.makehuman_population import sample_population
+    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source.population import sample_population
 
     if not SHARED_MAKEHUMAN.is_dir():
         pytest.skip("neither sample_assets/ nor the MakeHuman data are available")
@@ -37,7 +37,7 @@ def _inputs():
 @pytest.fixture(scope="session")
 def models(tmp_path_factory):
     """{"cal": path, "plain": path} of two model assets: the paper's calibration, and none."""
-    from usdbody.model import BodyShapeModel
+    from usdbody.method.model import BodyShapeModel
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.model import write_model
 
@@ -148,7 +148,7 @@ def test_markdown_mentions_every_file_and_pngs_decode(report):
 
 
 def test_significant_tables_are_sorted_and_complete(report):
-    from usdbody.report import SKELETON_KINDS, significant_terms
+    from usdbody.render.report import SKELETON_KINDS, significant_terms
 
     model, out = report
     r = model.regression_
@@ -169,7 +169,7 @@ def test_significant_tables_are_sorted_and_complete(report):
 
 def test_component_plot_geometry(report):
     """The plotted line is the model's E along one parameter and each point's offset is its residual."""
-    from usdbody.plots import partial_effect, strongest_component
+    from usdbody.render.plots import partial_effect, strongest_component
 
     model, _ = report
     r = model.regression_

@@ -11,7 +11,7 @@ from pxr import Usd, UsdGeom, UsdSkel
 from conftest import SAMPLE, make_tiny_template, random_pose
 from usdbody.cli import main
 from usdbody.meshfiles import write_obj
-from usdbody.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+from usdbody.method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.animation import author_animation, bind_animation, usd_skinned_points
 

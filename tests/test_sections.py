@@ -1,4 +1,4 @@
-"""The fast paths of usdbody.sections against their references: numpy hulls against qhull, chain
+"""The fast paths of usdbody.method.sections against their references: numpy hulls against qhull, chain
 labels against scipy's connected components, a cached band against cutting the whole region, and
 measuring some fields against measuring all."""
 
@@ -10,8 +10,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull
 
-from usdbody.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
-from usdbody.sections import (
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
+from usdbody.method.sections import (
     SectionPoints,
     chain_labels,
     heights,
@@ -104,7 +104,7 @@ def test_band_gives_the_cut_of_the_whole_region(women):
     lm = load_landmarks()
     g = lm.girths["hip"]
     mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
-    from usdbody.anthropometry import _girth_planes
+    from usdbody.method.anthropometry import _girth_planes
 
     pts = bodies.points[:8]
     normals, levels, seeds = _girth_planes(pts, g)

@@ -8,7 +8,7 @@ from pxr import Usd, UsdGeom
 
 from conftest import random_pose
 from usdbody.errors import UsdFormatError
-from usdbody.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+from usdbody.method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio import stage as stage_io
 from usdbody.usdio.animation import author_animation, bind_animation, usd_skinned_points

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from usdbody import jointregressor as jr
-from usdbody.bodyvector import weighted_joints
-from usdbody.makehuman import MakeHumanSource, build_template
-from usdbody.makehuman_population import sample_population
+from usdbody.method import jointregressor as jr
+from usdbody.method.bodyvector import weighted_joints
+from usdbody.makehuman.source.source import MakeHumanSource, build_template
+from usdbody.makehuman.source.population import sample_population
 from usdbody.types import BodySet
 
 REPO = Path(__file__).resolve().parents[1]

@@ -44,7 +44,7 @@ import numpy as np
 
 from .errors import InputError, ParameterError
 from .limits import check_finite32
-from .skinning import forward_kinematics
+from .method.skinning import forward_kinematics
 from .types import Rig, joint_identifier
 
 # --- rotations -----------------------------------------------------------------

@@ -160,7 +160,7 @@ def body_problem(points, *, sex=None, counts=None, indices=None, hints: Hints = 
     why = geometry_problem(points, hints, reference)
     if why or sex is None or counts is None or indices is None:
         return why
-    from .anthropometry import load_landmarks, measure
+    from .method.anthropometry import load_landmarks, measure
 
     lm = load_landmarks() if landmarks is None else landmarks
     if lm.n_vertices != len(points):
@@ -190,7 +190,7 @@ def check_body(points, what: str, *, sex=None, counts=None, indices=None, hints:
 def check_measurements(measurements, what=None) -> None:
     """Raise ImplausibleBodyError for the first body whose measurements are impossible.
 
-    measurements : usdbody.anthropometry.Measurements (n bodies) ; what : optional (n,) names for
+    measurements : usdbody.method.anthropometry.Measurements (n bodies) ; what : optional (n,) names for
     the messages (default: the measurements' own names)
     """
     records = measurements.as_records()

@@ -7,7 +7,7 @@ import json
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..anthropometry import GirthLandmark, Landmarks
+from ..method.anthropometry import GirthLandmark, Landmarks
 from ..errors import InputError
 from ..types import JointRegressor
 from .surface import SurfaceMap
@@ -188,7 +188,7 @@ def refine_regressor(regressor: JointRegressor, matches: dict, from_ref: Surface
     two surface maps, a matched row smooths the body a little; on a coarse rig that costs millimetres
     (2,945 vertices: p95 7.1 mm on held-back bodies before, 2.2 mm after). Each row keeps its support
     and its sum of 1; the change is the minimum-norm one, ridge-damped by ``ridge`` (m^2 of vertex
-    noise, as in :mod:`usdbody.jointregressor`).
+    noise, as in :mod:`usdbody.method.jointregressor`).
     """
     bodies = np.asarray(bodies, np.float64)
     x_all = from_ref(bodies)  # (b, n_rig, 3)

@@ -4,7 +4,7 @@ Memory is bounded by the chunk (plus (n, l) and (f, l) sketches, l ≈ 2 × the 
 N × features: each pass reads the spilled (n, f) rows of a group chunk by chunk with plain file reads
 (no memory map, so the page cache is not counted in this process's RSS).
 
-The PCA of each group is the one :class:`usdbody.pca.GroupedPCA` fits (unweighted, divisor n − 1,
+The PCA of each group is the one :class:`usdbody.method.pca.GroupedPCA` fits (unweighted, divisor n − 1,
 components by explained variance, capped, sign-oriented), computed by randomised subspace iteration
 (Halko, Martinsson & Tropp 2011, alg. 4.4) on the centred data, iterated until the kept singular
 values change by less than 1e-12 relative between iterations. Then the kept components agree with
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from ..pca import COMPONENTS, GroupedPCA, _n_keep, _orient, check_groups, flatten, _NULL
+from ..method.pca import COMPONENTS, GroupedPCA, _n_keep, _orient, check_groups, flatten, _NULL
 
 TOL = 1e-12
 MAX_ITER = 40
@@ -151,8 +151,8 @@ def fit_chunked(model, template, chunks, chunk: int = 200, progress=None, folder
     chunks : iterable of (BodySet, where) — e.g. :func:`usdbody.usdio.example_chunks.iter_chunks`;
     each chunk is checked (the plausibility guard), measured and decomposed, then dropped.
     """
-    from ..anthropometry import MEASUREMENT_FIELDS, measure, template_landmarks
-    from ..bodyvector import decompose
+    from ..method.anthropometry import MEASUREMENT_FIELDS, measure, template_landmarks
+    from ..method.bodyvector import decompose
     from ..plausibility import check_body, check_measurements
 
     say = progress or (lambda step: None)

@@ -10,8 +10,8 @@ import numpy as np
 def make_person(model, template, x, r, name: str, sex: str):
     """(rigged Template, measured (p,)): the body E(x) + r (K,), moved by the modifier until its
     measured parameters meet x (p,) within modify's --exact tolerances (best iterate otherwise)."""
-    from ..bodyvector import rebind
-    from ..modifier import BodyModifier
+    from ..method.bodyvector import rebind
+    from ..method.modifier import BodyModifier
 
     shape = model.decode(template, model.predict(np.asarray(x, float)) + np.asarray(r, float))
     if not np.isfinite(shape.points).all():
@@ -31,7 +31,7 @@ def make_person(model, template, x, r, name: str, sex: str):
 def write_person(out, model, template, person, measured, sex, specs, exact: bool, model_path):
     """Write ``person`` to ``out``: a variant asset (original + ``specs``) as `modify` writes, with the
     SD sliders; returns {variant: measured (p,)}."""
-    from ..modifier import BodyModifier
+    from ..method.modifier import BodyModifier
     from ..usdio.variants import ShapeVariant, sd_sliders, write_variant_asset
 
     params = model.parameter_names

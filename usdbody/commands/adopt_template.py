@@ -129,7 +129,7 @@ def run(args) -> int:
                    rest_joint_offset_mean_m=rep["rest_joint_offset_mm"]["mean"] / 1e3,
                    rest_joint_offset_max_m=rep["rest_joint_offset_mm"]["max"] / 1e3)
         return 0
-    from ..report import plural
+    from ..render.report import plural
 
     print(f"{out}: {name} adopted from {args.rig} ({rep['vertices']} vertices, {plural(rep['joints'], 'joint')}, "
           f"{rep['matched_joints']} matched to {ref_path.name}'s); reference on the rig's surface within "

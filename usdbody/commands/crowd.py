@@ -61,7 +61,7 @@ def run(args, client=None) -> int:
     from ..bulk.people import person_job
     from ..bulk.runner import dask_client, require_dask, run_jobs
     from ..errors import ComputationError, ParameterError
-    from ..modifier import parse_variant_spec
+    from ..method.modifier import parse_variant_spec
     from ..usdio.stage import valid_identifier
     from .batch import open_out_dir
     from .modify import load_model_and_template
@@ -146,7 +146,7 @@ def write_contact_sheet(path, template, people, points, per_row: int = 10) -> No
     """A PNG of every person from the front, ``per_row`` to a row, one common scale."""
     import numpy as np
 
-    from ..preview import PreviewBody, render_views, write_png
+    from ..render.preview import PreviewBody, render_views, write_png
 
     tallest = max(float(np.ptp(p[:, 1])) for p in points)
     ppm = 150.0 / max(tallest, 1e-6)

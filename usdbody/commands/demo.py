@@ -202,7 +202,7 @@ def _measured(step, rigged):
 
 
 def _write_index(out, model, fitted, outputs, walk, usd_files, seconds):
-    from ..report import write_text_atomic
+    from ..render.report import write_text_atomic
 
     rel = lambda p: p.relative_to(out).as_posix()  # noqa: E731
     lines = [

@@ -103,7 +103,7 @@ def _evaluate(args, model, template, examples, pairs, out) -> int:
                      per_vertex, f"identity test: modifier error, {len(pairs)} pairs"))
     if out is not None:
         from ..atomic import write_text
-        from .. import plots
+        from ..render import plots
 
         why = plots.unavailable()
         result["maps"] = []
@@ -148,9 +148,9 @@ def _match(a, b, paths):
 def _cross_validation(model, template, examples, folds):
     import numpy as np
 
-    from ..anthropometry import MEASUREMENT_FIELDS, measure
-    from ..bodyvector import decompose
-    from ..evaluation import cross_validated_average, region_rms, vertex_regions
+    from ..method.anthropometry import MEASUREMENT_FIELDS, measure
+    from ..method.bodyvector import decompose
+    from ..method.evaluation import cross_validated_average, region_rms, vertex_regions
 
     n = len(examples)
     folds = folds if folds is not None else (None if n <= LOO_MAX else 10)
@@ -171,9 +171,9 @@ def _cross_validation(model, template, examples, folds):
 def _parameters(model, template, examples, count):
     import numpy as np
 
-    from ..bodyvector import rig_body
-    from ..evaluation import parameter_errors
-    from ..modifier import BodyModifier
+    from ..method.bodyvector import rig_body
+    from ..method.evaluation import parameter_errors
+    from ..method.modifier import BodyModifier
 
     step = np.array([p.std for p in model.parameters_])
     one, held = [], []
@@ -199,7 +199,7 @@ def _parameters(model, template, examples, count):
 def _pairs(model, template, pairs, exact):
     import numpy as np
 
-    from ..evaluation import identity_test
+    from ..method.evaluation import identity_test
 
     rows = [identity_test(model, template, a, b, sex, name, exact=exact) for name, sex, a, b in pairs]
     arr = np.array([[r.unchanged, r.modifier, r.average] for r in rows]) * 1000

@@ -74,8 +74,8 @@ def run(args) -> int:
     import time
 
     from ..errors import ParameterError
-    from ..model import BodyShapeModel
-    from ..regression import DEFAULT_PARAMETERS
+    from ..method.model import BodyShapeModel
+    from ..method.regression import DEFAULT_PARAMETERS
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio.model import write_model
@@ -117,7 +117,7 @@ def run(args) -> int:
             bodies = examples_io.read_examples(examples, template)
             # The plausibility guard, before anything is fitted: each body's shape in space, then its
             # measurements (measured once here and handed to the fit).
-            from ..anthropometry import measure, template_landmarks
+            from ..method.anthropometry import measure, template_landmarks
             from ..plausibility import check_body, check_measurements
 
             steps.say("checking the bodies")
@@ -148,7 +148,7 @@ def summary_record(model, n, out, seconds) -> dict:
     """The --json document's fields (schema usdbody.fit/1, see the README)."""
     import numpy as np
 
-    from ..guards import MIN_RESIDUAL_DOF, residual_dof
+    from ..method.guards import MIN_RESIDUAL_DOF, residual_dof
 
     pca, c, r = model.pca_, model.calibration_, model.regression_
     return {
@@ -184,7 +184,7 @@ def _model_record(model) -> dict:
 
 
 def _slope_unit(response, regressor):
-    from ..report import slope_unit
+    from ..render.report import slope_unit
 
     return slope_unit(response, regressor)
 
@@ -192,7 +192,7 @@ def _slope_unit(response, regressor):
 def summary(model, n, out, seconds) -> str:
     import numpy as np
 
-    from ..report import format_slope, plural
+    from ..render.report import format_slope, plural
 
     pca = model.pca_
     lines = [f"{out}: model of {plural(n, 'body')} ({', '.join(sorted(set(model.sexes_)))}) in {seconds:.1f} s",

@@ -34,11 +34,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ..makehuman import MakeHumanSource, build_template
+    from ..makehuman.source import MakeHumanSource, build_template
     from ..usdio import skel as skel_io
     from ..usdio.stage import check_output_path
 
-    from ..jointregressor import TRAINING_STEPS
+    from ..method.jointregressor import TRAINING_STEPS
     from ..progress import Steps
 
     out = check_output_path(args.out)
@@ -67,7 +67,7 @@ def run(args) -> int:
 
 def _with_regressor(source, template, progress=None):
     """Learn the joint regressor when the source has the targets it needs; say what happened."""
-    from ..jointregressor import attach_regressor, train_for_template
+    from ..method.jointregressor import attach_regressor, train_for_template
 
     regressor, note = train_for_template(source, template, progress=progress)
     if regressor is None:

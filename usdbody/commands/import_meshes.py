@@ -32,7 +32,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..anthropometry import measure, template_landmarks
+    from ..method.anthropometry import measure, template_landmarks
     from ..errors import ParameterError
     from ..plausibility import IMPORT_OPTIONS, check_body, check_measurements
     from ..meshfiles import read_mesh_points
@@ -65,7 +65,7 @@ def run(args) -> int:
                                list(bodies.sexes), landmarks=template_landmarks(template, what=str(args.template)),
                                names=names), list(args.files))
     examples_io.write_examples(template, bodies, out)
-    from ..report import plural
+    from ..render.report import plural
 
     print(f"{out}: {plural(len(names), 'body')} imported")
     return 0

@@ -47,7 +47,7 @@ def measure_loaded(bodies, template=None):
     own asset's, else the package's (MakeHuman's topology)."""
     import numpy as np
 
-    from ..anthropometry import measure, template_landmarks
+    from ..method.anthropometry import measure, template_landmarks
 
     first = bodies[0]
     lm = template_landmarks(template if template is not None else first.rigged, n_vertices=len(first.points),
@@ -57,7 +57,7 @@ def measure_loaded(bodies, template=None):
 
 
 def run(args) -> int:
-    from ..anthropometry import MEASUREMENT_FIELDS
+    from ..method.anthropometry import MEASUREMENT_FIELDS
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
 
@@ -78,7 +78,7 @@ def run(args) -> int:
 
         print_json("measure", bodies=[{k: r[k] for k in keys} for r in records])
         return 0
-    from ..report import format_table
+    from ..render.report import format_table
 
     cols = ["name", "variant", "sex"] + list(MEASUREMENT_FIELDS)
     print(format_table(records, cols))

@@ -95,8 +95,8 @@ def run(args) -> int:
 
     from ..errors import InputError, ParameterError
     from ..limits import check_parameters
-    from ..guards import target_sds, warn_missed
-    from ..modifier import BodyModifier, parse_assignments, parse_variant_spec
+    from ..method.guards import target_sds, warn_missed
+    from ..method.modifier import BodyModifier, parse_assignments, parse_variant_spec
     from ..usdio.bodies import load_bodies
     from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path, valid_identifier

@@ -39,7 +39,8 @@ def add_arguments(p):
 
 def run(args) -> int:
     from ..errors import ParameterError
-    from ..makehuman import MakeHumanSource, build_template, sample_population
+    from ..makehuman.population import sample_population
+    from ..makehuman.source import MakeHumanSource, build_template
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio.stage import protect_inputs
@@ -58,7 +59,7 @@ def run(args) -> int:
     bodies = sample_population(source, args.count, args.sex, args.seed, skew=args.skew, template=template)
     examples_io.write_examples(template, bodies, out)
     stature = (bodies.points[..., 1].max(axis=1) - bodies.points[..., 1].min(axis=1)) * 100
-    from ..report import plural
+    from ..render.report import plural
 
     print(f"{out}: {plural(len(bodies), args.sex + ' body')}, seed {args.seed}, skew {args.skew:+.2f}; "
           f"stature {stature.min():.1f}-{stature.max():.1f} cm ({time.perf_counter() - t0:.1f} s)")

@@ -67,7 +67,7 @@ def _set_bodies(stage, path, args):
     import numpy as np
 
     from ..errors import InputError
-    from ..preview import PreviewBody
+    from ..render.preview import PreviewBody
     from ..usdio import examples as examples_io
 
     if args.variant or args.all_variants:
@@ -138,7 +138,7 @@ def _rigged_bodies(stage, path, args):
     from pxr import Usd
 
     from ..errors import InputError
-    from ..preview import PreviewBody
+    from ..render.preview import PreviewBody
     from ..usdio import skel as skel_io
     from ..usdio import stage as stage_io
     from ..usdio.bodies import variant_names
@@ -216,7 +216,7 @@ def run(args) -> int:
     import sys
     import time
 
-    from ..preview import render_views, write_png
+    from ..render.preview import render_views, write_png
 
     import math
 
@@ -232,7 +232,7 @@ def run(args) -> int:
     views = ("front", "side") if args.view == "both" else (args.view,)
     image = render_views(bodies, counts, indices, views=views, pixels_per_metre=args.pixels_per_metre)
     write_png(out, image)
-    from ..report import plural
+    from ..render.report import plural
 
     print(f"{out}: {plural(len(bodies), 'body')} x {plural(len(views), 'view')}, {image.shape[1]} x {image.shape[0]} px "
           f"({time.perf_counter() - t0:.1f} s)")

@@ -55,7 +55,7 @@ def output_folder(path):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..report import group_skipped, plural, write_model_report
+    from ..render.report import group_skipped, plural, write_model_report
     from ..usdio.model import read_model
 
     from ..atomic import output_folder_run

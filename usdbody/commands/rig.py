@@ -35,7 +35,7 @@ def add_arguments(p):
 
 def rig_loaded(template, loaded, name=None):
     """A rigged Template for a LoadedBody, its provenance in ``info``."""
-    from ..bodyvector import rig_body
+    from ..method.bodyvector import rig_body
     from ..types import topology_checksum
     from ..usdio.examples import identifier
 
@@ -54,7 +54,7 @@ def run(args) -> int:
     import numpy as np
 
     from ..errors import InputError
-    from ..skinning import skin_pose
+    from ..method.skinning import skin_pose
     from ..usdio import skel as skel_io
     from ..usdio.bodies import load_bodies
     from ..usdio.stage import protect_inputs

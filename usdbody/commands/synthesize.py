@@ -32,14 +32,14 @@ def add_arguments(p):
 def run(args) -> int:
     import numpy as np
 
-    from ..bodyvector import rebind
-    from ..modifier import measure_params, parse_assignments
+    from ..method.bodyvector import rebind
+    from ..method.modifier import measure_params, parse_assignments
     from ..usdio import skel as skel_io
     from ..usdio.stage import protect_inputs
     from ..usdio.stage import check_output_path, valid_identifier
     from ..errors import ParameterError
     from ..limits import check_parameters
-    from ..guards import warn_missed
+    from ..method.guards import warn_missed
     from .modify import load_model_and_template, DIGITS
 
     out = check_output_path(args.out)

@@ -65,7 +65,7 @@ def run(args) -> int:
                    direction="to_reference" if faces_from is ref else "from_reference",
                    reference_joints=list(names))
         return 0
-    from ..report import plural
+    from ..render.report import plural
 
     print(f"{out}: {plural(len(moved), 'body')} moved {direction} ({moved.points.shape[1]} vertices"
           f"{', reference joints for ' + plural(len(names), 'joint') if names else ''})")

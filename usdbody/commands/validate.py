@@ -66,7 +66,7 @@ def run(args) -> int:
         from ..usdio.validate_nvidia import validate_file_nvidia
 
         findings = findings + validate_file_nvidia(args.file).findings
-    from ..report import plural
+    from ..render.report import plural
 
     errors = [f for f in findings if f.severity == "error" or args.strict]
     n_err = len([f for f in findings if f.severity == "error"])

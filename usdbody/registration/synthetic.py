@@ -96,11 +96,11 @@ def raise_arms(template, points: np.ndarray, degrees: float) -> np.ndarray:
     """The body (template order, dress pose) with both upper arms raised by ``degrees`` in the frontal plane.
 
     Rigged with usdbody's own rig_body and posed with UsdSkel-convention skinning
-    (usdbody.skinning), independently of the registration's posing code.
+    (usdbody.method.skinning), independently of the registration's posing code.
     Returns (n, 3) float64.
     """
-    from ..bodyvector import rig_body
-    from ..skinning import forward_kinematics, local_from_world, skin_pose
+    from ..method.bodyvector import rig_body
+    from ..method.skinning import forward_kinematics, local_from_world, skin_pose
 
     rig = rig_body(template, points)
     world = forward_kinematics(rig.rig.rest_transforms, rig.rig.parents)

@@ -45,10 +45,19 @@ def _sex(value, override, what):
     return sex
 
 
+VARIANT_ORDER = "usdBody:variantOrder"  # the variants in the order they were made
+
+
+def ordered_variants(root: Usd.Prim, names) -> list:
+    """``names`` in the order recorded in usdBody:variantOrder (original first), others after by name."""
+    attr = root.GetAttribute(VARIANT_ORDER)
+    recorded = [str(n) for n in attr.Get()] if attr and attr.HasAuthoredValue() else []
+    rank = {n: i for i, n in enumerate(recorded)}
+    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
+
+
 def variant_names(stage: Usd.Stage, root: Usd.Prim, variant_set: str = DEFAULT_VARIANT_SET) -> list:
     """The variant set's variants in the order they were made (usdBody:variantOrder), else by name."""
-    from .variants import ordered_variants
-
     vsets = root.GetVariantSets()
     if not vsets.HasVariantSet(variant_set):
         return []

@@ -27,7 +27,7 @@ import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import UsdFormatError
-from ..model import BodyShapeModel
+from ..method.model import BodyShapeModel
 from ..types import Template
 from . import skel as skel_io
 from . import stage as stage_io

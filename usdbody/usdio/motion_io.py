@@ -212,10 +212,6 @@ def _blend_shape_names(root: Usd.Prim) -> list:
     return names
 
 
-def _is_relative(asset_path: str) -> bool:
-    return bool(asset_path) and not os.path.isabs(asset_path) and ":" not in asset_path.split("/", 1)[0]
-
-
 def _copy_layer(src: Sdf.Layer) -> tuple:
     """An anonymous copy of ``src`` with relative asset paths made absolute; returns (layer, set of those)."""
     layer = Sdf.Layer.CreateAnonymous(Path(src.realPath).suffix or ".usda")
@@ -223,7 +219,7 @@ def _copy_layer(src: Sdf.Layer) -> tuple:
     made_absolute = set()
 
     def absolute(p):
-        if not _is_relative(p):
+        if not stage_io.is_relative_asset_path(p):
             return p
         a = os.path.normpath(src.ComputeAbsolutePath(p))
         made_absolute.add(a)
@@ -231,21 +227,6 @@ def _copy_layer(src: Sdf.Layer) -> tuple:
 
     UsdUtils.ModifyAssetPaths(layer, absolute)
     return layer, made_absolute
-
-
-def _relative_to(layer: Sdf.Layer, made_absolute: set, folder: Path) -> None:
-    """Rewrite the asset paths of ``layer`` found in ``made_absolute`` (normalised absolute paths)
-    relative to ``folder``; every other asset path is left as it is."""
-    def relative(p):
-        if not p or not os.path.isabs(p) or os.path.normpath(p) not in made_absolute:
-            return p
-        try:
-            rel = os.path.relpath(os.path.normpath(p), folder).replace(os.sep, "/")
-        except ValueError:  # another drive (Windows): no relative path exists
-            return p
-        return rel if rel.startswith("..") else "./" + rel
-
-    UsdUtils.ModifyAssetPaths(layer, relative)
 
 
 def _channels(local: np.ndarray, k: np.ndarray, parents: np.ndarray, where: str) -> list:
@@ -368,7 +349,7 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
         if not result.parity <= tolerance:
             raise ComputationError(f"{out_path}: UsdSkel's skinning of the result differs from usdbody's by "
                                    f"{result.parity:.2e} m (tolerance {tolerance:g} m); nothing written")
-    _relative_to(layer, made_absolute, out_path.resolve().parent)
+    stage_io.relative_asset_paths(layer, made_absolute, out_path.resolve().parent)
     stage_io.save_layer(layer, out_path)
     return result
 
@@ -393,7 +374,7 @@ def skinned_bounds(body, local: np.ndarray, k: np.ndarray, spaces=(None,), rest_
         too, mapped from the mesh's space by these (None: the mesh's space). pad : added on every
         side, stage units. Returns float64 arrays.
     """
-    from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+    from ..method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 
     skin = skinning_transforms(forward_kinematics(local, body.rig.parents), body.rig.bind_transforms)
     lo = np.full((len(spaces), 3), np.inf)
@@ -471,7 +452,7 @@ def skinning_parity(stage: Usd.Stage, root_path, variant_set: str, variants, bod
     Each variant is selected through the session layer and skinned by a fresh UsdSkel cache (a cache
     keeps stale data across variant switches). locals_ : per variant (T, n_joints, 4, 4) metres.
     """
-    from ..skinning import skin_pose
+    from ..method.skinning import skin_pose
     from .animation import usd_skinned_points
 
     root = stage.GetPrimAtPath(root_path)

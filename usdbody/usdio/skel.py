@@ -254,7 +254,7 @@ def read_rig(skel: UsdSkel.Skeleton, frame: np.ndarray, where: str) -> Rig:
         if rest.shape != (len(joints), 4, 4):
             raise UsdFormatError(f"{where}: {skel.GetPath()}.restTransforms has {len(rest)} entries, expected {len(joints)}")
     else:
-        from ..skinning import local_from_world
+        from ..method.skinning import local_from_world
 
         rest = local_from_world(bind, parents)
     return Rig(joints, parents, stage_io.joint_matrices_to_frame(bind, frame),
@@ -311,7 +311,7 @@ def _skeleton_of(stage: Usd.Stage, root: Usd.Prim, mesh: UsdGeom.Mesh, where: st
 def _pose_at_rest(points, ji, jw, rig: Rig, where: str) -> tuple:
     """(points, rig) as UsdSkel shows them with no animation: skinned by the rest pose, which then
     becomes the bind pose. Untouched when the rest pose is the bind pose (up to float noise)."""
-    from ..skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
+    from ..method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 
     for name, m in (("bindTransforms", rig.bind_transforms), ("restTransforms", rig.rest_transforms)):
         bad = ~np.isfinite(m).all(axis=(1, 2))

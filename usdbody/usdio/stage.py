@@ -428,3 +428,25 @@ def points_from_frame(points: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 def valid_identifier(name: str) -> bool:
     return bool(name) and Sdf.Path.IsValidIdentifier(name)
+
+
+def is_relative_asset_path(asset_path: str) -> bool:
+    """Whether an asset path is relative to its layer (not absolute, no URI scheme)."""
+    return bool(asset_path) and not os.path.isabs(asset_path) and ":" not in asset_path.split("/", 1)[0]
+
+
+def relative_asset_paths(layer: Sdf.Layer, made_absolute: set, folder: Path) -> None:
+    """Rewrite the asset paths of ``layer`` found in ``made_absolute`` (normalised absolute paths)
+    relative to ``folder``; every other asset path is left as it is."""
+    from pxr import UsdUtils
+
+    def relative(p):
+        if not p or not os.path.isabs(p) or os.path.normpath(p) not in made_absolute:
+            return p
+        try:
+            rel = os.path.relpath(os.path.normpath(p), folder).replace(os.sep, "/")
+        except ValueError:  # another drive (Windows): no relative path exists
+            return p
+        return rel if rel.startswith("..") else "./" + rel
+
+    UsdUtils.ModifyAssetPaths(layer, relative)

@@ -26,12 +26,13 @@ from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import ParameterError
 from ..types import Template
+from ..atomic import same_file
 from . import skel as skel_io
 from . import stage as stage_io
+from .bodies import VARIANT_ORDER, ordered_variants, read_variant, variant_names
 from ._plugin import require_schema
 
 VARIANT_SET = "bodyShape"
-VARIANT_ORDER = "usdBody:variantOrder"
 SLIDERS = "Sliders"
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 
@@ -192,14 +193,6 @@ def build_variant_stage(base: Template, variants, *, default: str | None = None,
     return stage
 
 
-def ordered_variants(root: Usd.Prim, names) -> list:
-    """``names`` in the order recorded in usdBody:variantOrder (original first), others after by name."""
-    attr = root.GetAttribute(VARIANT_ORDER)
-    recorded = [str(n) for n in attr.Get()] if attr and attr.HasAuthoredValue() else []
-    rank = {n: i for i, n in enumerate(recorded)}
-    return sorted(names, key=lambda n: (rank.get(n, len(rank)), n))
-
-
 def write_variant_asset(path, base: Template, variants, **kwargs):
     """Write the variant asset atomically; see :func:`build_variant_stage`."""
     path = stage_io.check_output_path(path)
@@ -221,8 +214,6 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
     from pxr import UsdUtils
 
     from ..errors import ComputationError, OutputError, UsdFormatError
-    from .bodies import read_variant, variant_names
-    from .motion_io import _is_relative, _relative_to, same_file
 
     out_path = stage_io.check_output_path(out_path)
     if same_file(src_path, out_path):
@@ -247,7 +238,7 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
         copy.TransferContent(used)
 
         def record(p, layer=used):
-            if _is_relative(p):
+            if stage_io.is_relative_asset_path(p):
                 a = layer.ComputeAbsolutePath(p)
                 if os.path.isabs(a):  # a search path with no file beside the layer stays as it is
                     anchored.add(os.path.normpath(a))
@@ -283,5 +274,5 @@ def export_variant(src_path, variant: str, out_path, variant_set: str = VARIANT_
         raise ComputationError(f"{out_path}: the flattened asset does not reproduce variant {variant} "
                                f"(variant sets left on {left}, points off by {err:.1e} m, bind transforms by "
                                f"{joints_err:.1e}); nothing written")
-    _relative_to(flat, anchored, out_path.resolve().parent)
+    stage_io.relative_asset_paths(flat, anchored, out_path.resolve().parent)
     return stage_io.save_layer(flat, out_path)

@@ -8,11 +8,11 @@ from typing import Mapping
 import numpy as np
 from scipy.special import ndtr
 
-from .errors import ComputationError, ParameterError, SourceError
-from .makehuman import Macros, MakeHumanSource, evaluate_placements, macro_target_weights
-from .types import SEXES, BodySet, Template
+from ..errors import ComputationError, ParameterError, SourceError
+from .source import Macros, MakeHumanSource, evaluate_placements, macro_target_weights
+from ..types import SEXES, BodySet, Template
 
-GENERATOR = "usdbody.makehuman_population"
+GENERATOR = "usdbody.makehuman.population"
 
 # Slider ranges per sex. Measured statures (age 0.5, no local modifiers) are 159 cm
 # (women) and 173 cm (men) at height 0.5, changing about 74 cm per unit below 0.5 and

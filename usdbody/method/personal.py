@@ -10,11 +10,11 @@ coefficients by weighted least squares on the design
     [x − x̄ (p), z (k), (x − x̄) ⊗ z (p·k)]
 
 so the slope of the shape with the parameters is ``B + H z``: it follows the person. Because the
-design is an ordinary one, :func:`usdbody.regression.fit_wls` gives every new term its coefficient,
+design is an ordinary one, :func:`usdbody.method.regression.fit_wls` gives every new term its coefficient,
 standard error, t, p, and each response its F and R².
 
 Optionally some slopes are held at 0 (``fixed``): the model asset's default keeps the joints'
-translations driven by stature alone (see :class:`usdbody.model.BodyShapeModel`).
+translations driven by stature alone (see :class:`usdbody.method.model.BodyShapeModel`).
 
 The rank ``k`` is the regularisation. It is chosen by k-fold cross-validation on the examples
 (:func:`cross_validate`): every fold refits the linear model, the identity directions and the
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .regression import RegressionFit, fit_wls, restrict
 
 __all__ = ["PersonTerms", "identity_directions", "interaction_design", "fit_person_terms", "cross_validate",

@@ -35,7 +35,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import scipy.linalg
 
-from .errors import CalibrationError, ComputationError, ParameterError
+from ..errors import CalibrationError, ComputationError, ParameterError
 
 __all__ = [
     "CalibrationConstraint",

@@ -30,7 +30,7 @@ def _stats():
 
     return scipy.stats
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = [
     "DEFAULT_PARAMETERS",

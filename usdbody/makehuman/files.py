@@ -11,7 +11,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import SourceError
+from ..errors import SourceError
 
 N_BODY_VERTICES = 13380
 MAX_VERTEX_INDEX = 1_000_000  # far above any MakeHuman base mesh's vertex count

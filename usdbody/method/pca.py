@@ -28,8 +28,8 @@ from typing import Mapping, NamedTuple
 import numpy as np
 import scipy.linalg
 
-from .errors import ParameterError, SkeletonMismatchError, TopologyError
-from .types import BodyVectors
+from ..errors import ParameterError, SkeletonMismatchError, TopologyError
+from ..types import BodyVectors
 
 __all__ = [
     "COMPONENTS",

@@ -13,10 +13,10 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import ParameterError, SourceError
-from .makehuman_files import N_BODY_VERTICES, BaseMesh, _add_modifier, _groups_from_ranges, _read_json, read_obj, read_target
-from .skinning import local_from_world
-from .types import Rig, Template, joint_identifier
+from ..errors import ParameterError, SourceError
+from .files import N_BODY_VERTICES, BaseMesh, _add_modifier, _groups_from_ranges, _read_json, read_obj, read_target
+from ..method.skinning import local_from_world
+from ..types import Rig, Template, joint_identifier
 
 OBJ_TO_METRES = 0.1
 STRATEGIES = ("CUBE", "MEAN", "VERTEX")
@@ -592,16 +592,3 @@ def build_template(source: MakeHumanSource, rig: str = "game_engine", max_influe
     )
     report = ImportReport(rig, int(mesh.n_body), len(spec.bone_names), dropped, n_unweighted, tuple(warnings))
     return template, report
-
-
-_POPULATION = ("sample_population", "body_from_provenance", "draw_macros", "local_modifier_names")
-
-
-def __getattr__(name):
-    # The population generator lives in its own module (which imports this one); the
-    # names are reachable from here too, as the documented API promises.
-    if name in _POPULATION:
-        from . import makehuman_population
-
-        return getattr(makehuman_population, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

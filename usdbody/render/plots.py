@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .report import SHORT, write_bytes_atomic
+from ..atomic import write_bytes
+from ..method.anthropometry import SHORT
 
 FIGURE_DPI = 110
 COMPONENT_SIZE = (6.4, 4.6)      # inches
@@ -63,7 +64,7 @@ def _save(draw, size, path) -> Path:
         buf = io.BytesIO()
         # No Software/date metadata: the bytes depend only on the data and matplotlib's version.
         fig.savefig(buf, format="png", dpi=FIGURE_DPI, metadata={"Software": None})
-    return write_bytes_atomic(path, buf.getvalue())
+    return write_bytes(path, buf.getvalue())
 
 
 def _scatter(ax, x, y, w, label):

@@ -6,11 +6,9 @@ import csv
 import io
 from pathlib import Path
 
-from .atomic import write_bytes, write_text
+from ..atomic import write_bytes, write_text
+from ..method.anthropometry import SHORT
 
-SHORT = {"stature_cm": "stature", "neck_cm": "neck", "waist_cm": "waist", "abdomen_cm": "abdomen",
-         "hip_cm": "hip", "chest_cm": "chest", "thigh_cm": "thigh", "upper_arm_cm": "upper arm",
-         "calf_cm": "calf", "hip_waist_ratio": "hip/waist", "fat_percent": "fat %"}
 
 
 def _fmt(v, column: str = "") -> str:
@@ -35,7 +33,7 @@ ZERO_SLOPE = 1e-9  # below this a calibrated slope is rounding noise of an exact
 
 def slope_unit(response: str, regressor: str) -> str:
     """``"cm/%"``: the unit of the slope of ``response`` on ``regressor`` (parameter names)."""
-    from .model import unit_of
+    from ..method.model import unit_of
 
     return f"{UNIT_SYMBOLS.get(unit_of(response), '1')}/{UNIT_SYMBOLS.get(unit_of(regressor), '1')}"
 
@@ -82,9 +80,6 @@ def write_csv(path, header, rows) -> Path:
 SIGNIFICANCE = 0.05
 TOP_TERMS = 15
 SKELETON_KINDS = ("translations", "scales")  # the paper's Table 1; "displacements" is Table 2
-
-
-write_bytes_atomic = write_bytes
 
 
 def split_response(name: str) -> tuple:

@@ -1,6 +1,6 @@
 """Plane sections of a mesh region: edge tables, cutting many bodies at many levels, the tape's loop, hulls.
 
-The measuring code (:mod:`usdbody.anthropometry`) calls :func:`section_points` for the points of
+The measuring code (:mod:`usdbody.method.anthropometry`) calls :func:`section_points` for the points of
 every section and then takes convex hulls: :func:`polygon_hulls` (numpy, every section at once) to
 rank the levels of a search, and :func:`qhull_hulls` (scipy's qhull, one section at a time) for the
 figures it reports, so those stay qhull's to the last bit.

@@ -15,7 +15,7 @@ factors of its normal matrices are cached per template. The displacement compone
 ``D = q - p'(J)`` makes :func:`reconstruct` exact.
 
 Where the joints go. With a joint regressor on the template (see
-:mod:`usdbody.jointregressor`), ``T_j = regressor(q)_j - c_j``, so the joints of a
+:mod:`usdbody.method.jointregressor`), ``T_j = regressor(q)_j - c_j``, so the joints of a
 decomposed body are where the rig's placement rules would put them, and only the
 scales are fitted through the skinning (3m unknowns, T fixed). Without a regressor,
 ``(T, s)`` are fitted together (6m unknowns); those translations follow the skin each
@@ -44,10 +44,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from .errors import InputError, TopologyError, UsdFormatError
+from ..errors import InputError, TopologyError, UsdFormatError
 from .jointregressor import attach_regressor  # noqa: F401  (re-exported: the importer uses it)
-from .skinning import local_from_world
-from .types import BodyVectors, Rig, Template
+from .skinning import local_from_world, weighted_joints
+from ..types import BodyVectors, Rig, Template
 
 DEFAULT_RIDGE = 1e-6
 """Ridge weight (m^2 per unknown): about the pull of a single vertex 1 mm from its joint
@@ -154,13 +154,6 @@ def _from_skel(template: Template, points: np.ndarray) -> np.ndarray:
     if np.array_equal(g, np.eye(4)):
         return points
     return (points - g[3, :3]) @ np.linalg.inv(g[:3, :3])
-
-
-def weighted_joints(template: Template) -> np.ndarray:
-    """(m,) bool: joints that carry nonzero skin weight on at least one vertex."""
-    total = np.zeros(template.n_joints)
-    np.add.at(total, template.joint_indices.ravel(), np.abs(template.joint_weights).ravel())
-    return total > 0
 
 
 def _donors(parents: np.ndarray, supported: np.ndarray) -> np.ndarray:

@@ -9,9 +9,9 @@ import numpy as np
 
 from .anthropometry import measure
 from .bodyvector import rebind
-from .errors import ComputationError, ParameterError
+from ..errors import ComputationError, ParameterError
 from .model import BodyShapeModel
-from .types import Template
+from ..types import Template
 
 TOLERANCES = {"fat_percent": 0.2, "hip_waist_ratio": 0.002, "stature_cm": 0.2}
 MAX_ITERATIONS = 12
@@ -61,7 +61,7 @@ def measure_params(model: BodyShapeModel, template: Template, points: np.ndarray
 
 def check_skin(body: Template, what: str) -> None:
     """UsdFormatError when a body's skin influences are unusable (they would be copied into every shape)."""
-    from .errors import UsdFormatError
+    from ..errors import UsdFormatError
 
     ji, jw = body.joint_indices, body.joint_weights
     if not np.isfinite(jw).all() or (jw < 0).any():

@@ -11,12 +11,12 @@ import numpy as np
 from .anthropometry import MEASUREMENT_FIELDS, Landmarks, measure, template_landmarks
 from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
-from .errors import ParameterError, SkeletonMismatchError, TopologyError
+from ..errors import ParameterError, SkeletonMismatchError, TopologyError
 from .guards import REFUSE_SDS, ExtrapolationWarning, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
 from .personal import DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, cross_validate, fit_person_terms
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
-from .types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
+from ..types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
 EXTRAPOLATION_SDS = REFUSE_SDS
@@ -71,7 +71,7 @@ class BodyShapeModel:
     prune_alpha : set slopes with p above this to 0, or None.
     groups : PCA groups (default: the paper's nine).
     method : "person" (the default) or "linear" (the paper's model: every PCA coefficient linear in
-        every parameter). The person model (:mod:`usdbody.personal`) differs in two ways. The
+        every parameter). The person model (:mod:`usdbody.method.personal`) differs in two ways. The
         joints' translations follow ``joint_params`` alone: fat % and hip/waist change soft tissue,
         and in a sample of different people they correlate with joint placement only through
         other traits (a belly from a local shape moves the regressor's spine joints), which one

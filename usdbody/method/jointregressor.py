@@ -2,7 +2,7 @@
 
 A joint regressor predicts each joint centre as a weighted sum of template vertices,
 ``joint_j = sum_k w_jk * q[S_jk]`` with ``sum_k w_jk = 1`` (affine, so it commutes with
-any rigid or affine motion of the body). :func:`usdbody.bodyvector.decompose` uses it
+any rigid or affine motion of the body). :func:`usdbody.method.bodyvector.decompose` uses it
 to place the joints of a body where the rig's placement rules would put them.
 
 Why it works on MakeHuman: the rig rules place joints at centroids of helper
@@ -34,8 +34,9 @@ import time
 import numpy as np
 import scipy.linalg
 
-from .errors import InputError, SkeletonMismatchError, SourceError, TopologyError
-from .types import BodySet, JointRegressor, Template
+from ..errors import InputError, SkeletonMismatchError, SourceError, TopologyError
+from ..types import BodySet, JointRegressor, Template
+from .skinning import weighted_joints
 
 DEFAULT_SUPPORT = 1000
 DEFAULT_RIDGE = 0.5e-3**2  # (0.5 mm)^2 of vertex noise
@@ -184,7 +185,6 @@ def accuracy(template: Template, errors: np.ndarray, joints: np.ndarray | None =
     Returns dict with mean, p95, worst (metres), worst_joint (name), worst_body (index),
     per_joint: name -> (mean, p95, worst).
     """
-    from .bodyvector import weighted_joints
 
     mask = weighted_joints(template) if joints is None else np.asarray(joints, bool)
     e = errors[:, mask]
@@ -222,8 +222,8 @@ def wide_bodies(source, template: Template, count: int, seed: int) -> BodySet:
     shape modification pushes outside the population. Returns a BodySet (sex by gender
     slider) with reference_joints in the template's joint order.
     """
-    from .makehuman import Macros, evaluate_placements
-    from .makehuman_population import local_modifier_names
+    from ..makehuman.source import Macros, evaluate_placements
+    from ..makehuman.population import local_modifier_names
 
     rig = str(template.info.get("rig", "game_engine"))
     spec = source.rig_spec(rig)
@@ -283,7 +283,7 @@ def training_bodies(source, template: Template, seed: int = TRAIN_SEED,
                     progress=None) -> BodySet:
     """Training set: ``n_population`` population bodies per sex (seeds ``seed``,
     ``seed + 1``) plus ``2 * n_wide`` wide-range bodies (seed ``seed + 2``)."""
-    from .makehuman_population import sample_population
+    from ..makehuman.population import sample_population
 
     say = progress or (lambda step: None)
     sets = []
@@ -300,7 +300,7 @@ def train_for_template(source, template: Template, n_support: int = DEFAULT_SUPP
                        progress=None) -> tuple[JointRegressor | None, str]:
     """Learn the template's joint regressor from generated MakeHuman bodies.
 
-    source : usdbody.makehuman.MakeHumanSource (needs the full targets folder)
+    source : usdbody.makehuman.source.MakeHumanSource (needs the full targets folder)
     template : the MakeHuman template (from build_template)
 
     Returns (regressor, note): the note gives the training size, the accuracy on
@@ -310,7 +310,7 @@ def train_for_template(source, template: Template, n_support: int = DEFAULT_SUPP
     fit ~1 s); when other processes compete for the cores, OpenBLAS's threaded Cholesky
     slows down a hundredfold and the whole can take 15-30 s (OPENBLAS_NUM_THREADS=1 helps).
     """
-    from .makehuman_population import sample_population
+    from ..makehuman.population import sample_population
 
     say = progress or (lambda step: None)
     t0 = time.perf_counter()

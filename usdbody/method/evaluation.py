@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .anthropometry import MEASUREMENT_FIELDS
-from .errors import ParameterError
-from .types import BodyVectors, Template
+from ..errors import ParameterError
+from ..types import BodyVectors, Template
 
 __all__ = ["REGIONS", "vertex_regions", "region_rms", "fold_assignment", "cross_validated_average",
            "parameter_errors", "identity_test", "IdentityRow"]

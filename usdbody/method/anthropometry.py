@@ -11,10 +11,10 @@ from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
-from .errors import InputError, ParameterError, TopologyError
+from ..errors import InputError, ParameterError, TopologyError
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
 from .sections import band_for, heights, polygon_hulls, qhull_hulls, section_points
-from .types import SEXES
+from ..types import SEXES
 
 MEASUREMENT_FIELDS = (
     "stature_cm",
@@ -30,6 +30,9 @@ MEASUREMENT_FIELDS = (
     "fat_percent",
 )
 GIRTH_NAMES = ("neck", "waist", "abdomen", "hip", "chest", "thigh", "upper_arm", "calf")
+SHORT = {"stature_cm": "stature", "neck_cm": "neck", "waist_cm": "waist", "abdomen_cm": "abdomen",
+         "hip_cm": "hip", "chest_cm": "chest", "thigh_cm": "thigh", "upper_arm_cm": "upper arm",
+         "calf_cm": "calf", "hip_waist_ratio": "hip/waist", "fat_percent": "fat %"}  # table and figure labels
 LANDMARKS_FORMAT = "usdbody.landmarks/1"
 _CM_PER_INCH = 2.54
 # A cross-section whose hull encloses less than this (m^2) cannot be a body part.

@@ -12,8 +12,8 @@ from typing import Sequence
 import numpy as np
 
 from ._font import GLYPH_H, draw_text, text_size
-from .atomic import write_bytes
-from .errors import OutputError, ParameterError
+from ..atomic import write_bytes
+from ..errors import OutputError, ParameterError
 
 BACKGROUND = np.array([0.925, 0.925, 0.92])  # light grey, sRGB 0..1
 GROUND_COLOUR = (150, 150, 150)

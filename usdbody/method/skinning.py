@@ -159,3 +159,11 @@ def skin_pose(template, local_pose: np.ndarray, points: np.ndarray | None = None
         skinning_transforms(world, rig.bind_transforms),
         template.geom_bind_transform,
     )
+
+
+def weighted_joints(template) -> np.ndarray:
+    """(m,) bool: joints that carry nonzero skin weight on at least one vertex of ``template``
+    (a usdbody.types.Template: joint_indices and joint_weights (n, k), n_joints m)."""
+    total = np.zeros(template.n_joints)
+    np.add.at(total, template.joint_indices.ravel(), np.abs(template.joint_weights).ravel())
+    return total > 0

@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 WARN_SDS = 2.0
 REFUSE_SDS = 3.0

@@ -1,0 +1,1 @@
+"""The MakeHuman source: its files, the template built from them, and random populations."""

@@ -1,0 +1,1 @@
+"""Pictures and reports: the headless preview renderer, the model's figures, the Markdown/CSV report."""
