@@ -22,8 +22,8 @@ import numpy as np
 
 from usdbody.method import bodyvector as bvm
 from usdbody.method import jointregressor as jr
-from usdbody.makehuman.source.source import MakeHumanSource, build_template
-from usdbody.makehuman.source.population import sample_population
+from usdbody.makehuman.source import MakeHumanSource, build_template
+from usdbody.makehuman.population import sample_population
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from usdbody.makehuman.source.source import MakeHumanSource, build_template
-from usdbody.makehuman.source.files import read_obj
-from usdbody.makehuman.source.population import sample_population
+from usdbody.makehuman.source import MakeHumanSource, build_template
+from usdbody.makehuman.files import read_obj
+from usdbody.makehuman.population import sample_population
 
 
 def _best(f, repeat=3):

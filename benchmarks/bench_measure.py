@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from usdbody.method.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
-from usdbody.makehuman.source.source import MakeHumanSource, Macros
+from usdbody.makehuman.source import MakeHumanSource, Macros
 
 
 def population(source: MakeHumanSource, n: int, seed: int):

@@ -40,8 +40,8 @@ def command_wall(n: int, source: str, out: Path) -> float:
 
 
 def in_process(n: int, source: str) -> float:
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
     from usdbody.usdio import skel as skel_io
 
     template = skel_io.read_template(SAMPLE / "template.usda")

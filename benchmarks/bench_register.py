@@ -22,8 +22,8 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 
 from usdbody.method.anthropometry import measure  # noqa: E402
 from usdbody.cli import main  # noqa: E402
-from usdbody.makehuman.source.source import MakeHumanSource  # noqa: E402
-from usdbody.makehuman.source.population import sample_population  # noqa: E402
+from usdbody.makehuman.source import MakeHumanSource  # noqa: E402
+from usdbody.makehuman.population import sample_population  # noqa: E402
 from usdbody.registration import fit_prior, register_surface  # noqa: E402
 from usdbody.registration.synthetic import make_scan, raise_arms  # noqa: E402
 from usdbody.usdio import examples as examples_io  # noqa: E402

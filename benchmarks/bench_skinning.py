@@ -13,7 +13,7 @@ import numpy as np
 from pxr import Gf, UsdSkel, Vt, Work
 
 from _common import SAMPLE, best_of, report
-from usdbody.makehuman.source.source import MakeHumanSource, build_template
+from usdbody.makehuman.source import MakeHumanSource, build_template
 from usdbody.method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 from usdbody.usdio import skel as skel_io
 

@@ -250,8 +250,8 @@ def test_a_rig_unlike_the_reference_is_registered_through_the_shape_prior(tmp_pa
     """A held-back MakeHuman man as the "studio rig": his true correspondence with the reference is
     known (same vertex order), so the surface map must come out close to the identity."""
     from usdbody.commands.rig import rig_loaded
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
     from usdbody.usdio.bodies import LoadedBody
 
     held = sample_population(MakeHumanSource(SAMPLE / "makehuman"), 1, "male", 778, template=reference)
@@ -277,8 +277,8 @@ def test_register_puts_scans_straight_onto_the_adopted_rig(adopted, tmp_path, re
     scan of a held-back woman lands on the rig's topology where her true body, mapped, lies."""
     import trimesh
 
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
     from usdbody.registration.synthetic import make_scan
     from usdbody.usdio.examples import read_examples
 
@@ -304,7 +304,7 @@ def test_the_pose_check_passes_bodies_unlike_the_reference_and_refuses_turned_li
     degrees out is not."""
     from usdbody.adopt.register import pose_problem, refine_similarity, similarity
     from usdbody.method.jointregressor import wide_bodies
-    from usdbody.makehuman.source.source import MakeHumanSource
+    from usdbody.makehuman.source import MakeHumanSource
 
     tris = triangulate(reference.face_vertex_counts, reference.face_vertex_indices)
 

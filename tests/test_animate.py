@@ -247,7 +247,7 @@ def test_export_variant_flattens_one_animated_variant(tiny_files, capsys):
 
 @pytest.fixture(scope="module")
 def human_template():
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source import MakeHumanSource, build_template
 
     return build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")[0]
 

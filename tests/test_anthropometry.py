@@ -202,7 +202,7 @@ def _makehuman_root(*needed):
 
 @pytest.fixture(scope="module")
 def mh():
-    from usdbody.makehuman.source.source import MakeHumanSource, Macros
+    from usdbody.makehuman.source import MakeHumanSource, Macros
 
     src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET))
     mesh = src.base_mesh()
@@ -292,8 +292,8 @@ def test_body_errors_name_the_body(mh):
 
 
 def test_population_sample_sets_span_the_fat_ranges():
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
 
     src = MakeHumanSource(_makehuman_root(WEIGHT_TARGET, "targets/target.json"))
     mesh = src.base_mesh()

@@ -281,8 +281,8 @@ def mh():
     if root is None:
         pytest.skip("no sample assets and no MakeHuman folder with full targets")
     from usdbody.method import jointregressor as jr
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource, build_template
+    from usdbody.makehuman.population import sample_population
 
     source = MakeHumanSource(root)
     template, _ = build_template(source)

@@ -167,7 +167,7 @@ TARGET_LINE = st.tuples(st.integers(-5, 20_000) | NASTY_NUMBERS,
 @given(rows=st.lists(TARGET_LINE, max_size=12), comment=st.booleans(), gz=st.booleans(),
        corrupt=st.booleans(), data=st.data())
 def test_makehuman_targets(tmp_path_factory, rows, comment, gz, corrupt, data):
-    from usdbody.makehuman.source.files import read_target
+    from usdbody.makehuman.files import read_target
 
     text = ("# fuzz\n" if comment else "") + "\n".join(" ".join(str(v) for v in r) for r in rows) + "\n"
     raw = text.encode()
@@ -194,7 +194,7 @@ JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**40, 2**40) | st.
 @given(raw=JSON | st.dictionaries(st.sampled_from(["body", "helper-tongue", "joint-pelvis"]),
                                   st.lists(st.lists(st.integers(-3, 2**62), min_size=0, max_size=3), max_size=3)))
 def test_makehuman_vertex_group_json(tmp_path_factory, raw):
-    from usdbody.makehuman.source.files import _groups_from_ranges
+    from usdbody.makehuman.files import _groups_from_ranges
 
     groups = expect_usdbody_error(_groups_from_ranges, raw, tmp_path_factory.getbasetemp() / "groups.json",
                                   allowed=InputError)
@@ -205,7 +205,7 @@ def test_makehuman_vertex_group_json(tmp_path_factory, raw):
 @examples(300)
 @given(data=mutated_bytes(json.dumps({"body": [[0, 7]], "joint-x": [[2, 3], [5, 5]]}).encode()))
 def test_makehuman_json_bytes(tmp_path_factory, data):
-    from usdbody.makehuman.source.files import _groups_from_ranges, _read_json
+    from usdbody.makehuman.files import _groups_from_ranges, _read_json
 
     p = tmp_path_factory.getbasetemp() / "groups.json"
     p.write_bytes(data)
@@ -223,7 +223,7 @@ SMALL_OBJ = ("# cube\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 
 @examples(400)
 @given(data=mutated_bytes(SMALL_OBJ.encode()) | mutated_lines(SMALL_OBJ).map(str.encode))
 def test_makehuman_base_obj(tmp_path_factory, data):
-    from usdbody.makehuman.source.files import read_obj
+    from usdbody.makehuman.files import read_obj
 
     p = tmp_path_factory.getbasetemp() / "base.obj"
     p.write_bytes(data)

@@ -12,7 +12,7 @@ from pxr import Usd
 
 from conftest import SAMPLE, assert_cli_fails, random_pose
 from usdbody.cli import main
-from usdbody.makehuman.source.source import MakeHumanSource, default_human_points, evaluate_placements
+from usdbody.makehuman.source import MakeHumanSource, default_human_points, evaluate_placements
 from usdbody.method.skinning import forward_kinematics, linear_blend_skinning, skinning_transforms
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.animation import author_animation, bind_animation, usd_skinned_points

@@ -131,8 +131,8 @@ def makehuman():
     root = _makehuman_root()
     if root is None:
         pytest.skip("no MakeHuman folder with full targets (sample_assets/makehuman or ../shared/makehuman)")
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource, build_template
+    from usdbody.makehuman.population import sample_population
 
     source = MakeHumanSource(root)
     template, _ = build_template(source)

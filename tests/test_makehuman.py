@@ -13,7 +13,7 @@ import pytest
 from usdbody.types import joint_identifier
 
 from usdbody.errors import ParameterError, SourceError
-from usdbody.makehuman.source.source import (
+from usdbody.makehuman.source import (
     Macros,
     MakeHumanSource,
     bone_matrices,

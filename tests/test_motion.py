@@ -19,7 +19,7 @@ TPOSE = SAMPLE / "makehuman" / "poses" / "game_engine_fk" / "t-pose.json"
 
 @pytest.fixture(scope="session")
 def human_rig():
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source import MakeHumanSource, build_template
 
     template, _ = build_template(MakeHumanSource(SAMPLE / "makehuman"), rig="game_engine")
     return template.rig

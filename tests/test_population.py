@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from usdbody.errors import ParameterError, SourceError
-from usdbody.makehuman.source.source import Macros, MakeHumanSource, build_template, evaluate_placements
-from usdbody.makehuman.source.population import (
+from usdbody.makehuman.source import Macros, MakeHumanSource, build_template, evaluate_placements
+from usdbody.makehuman.population import (
     RANGES,
     REGIONS,
     body_from_provenance,

@@ -23,8 +23,8 @@ from scipy.spatial import cKDTree
 from conftest import SAMPLE
 from usdbody.method.anthropometry import measure
 from usdbody.cli import main
-from usdbody.makehuman.source.source import MakeHumanSource
-from usdbody.makehuman.source.population import sample_population
+from usdbody.makehuman.source import MakeHumanSource
+from usdbody.makehuman.population import sample_population
 from usdbody.registration.synthetic import make_scan, raise_arms
 from usdbody.usdio import examples as examples_io
 from usdbody.usdio import skel as skel_io

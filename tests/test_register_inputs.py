@@ -8,8 +8,8 @@ import trimesh
 
 from conftest import SAMPLE
 from usdbody.cli import main
-from usdbody.makehuman.source.source import MakeHumanSource
-from usdbody.makehuman.source.population import sample_population
+from usdbody.makehuman.source import MakeHumanSource
+from usdbody.makehuman.population import sample_population
 from usdbody.registration.synthetic import drop_region, make_scan
 from usdbody.usdio import skel as skel_io
 

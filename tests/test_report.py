@@ -24,8 +24,8 @@ def _inputs():
     if tpl.is_file() and ex.is_file():
         template = skel_io.read_template(tpl)
         return template, examples_io.read_examples(ex, template), tpl
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource, build_template
+    from usdbody.makehuman.population import sample_population
 
     if not SHARED_MAKEHUMAN.is_dir():
         pytest.skip("neither sample_assets/ nor the MakeHuman data are available")

@@ -57,8 +57,8 @@ def measurements(tpl: Path) -> dict:
 def joint_errors(tpl: Path, n: int, seed: int = JOINT_SEED):
     """(errors (b, m_matched) metres, names) for held-back bodies of both sexes."""
     from usdbody.commands.rig import rig_loaded
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.bodies import LoadedBody
     from usdbody.usdio.surface_map import read_surface_maps
@@ -84,8 +84,8 @@ def modification(tpl: Path, women: Path, n: int, seed: int = PAIR_SEED, fit_args
     """(n, 2) RMS errors (metres) to the heavier twin: unchanged, modified. fit_args: extra `fit` options."""
     from usdbody.cli import main
     from usdbody.commands.rig import rig_loaded
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import body_from_provenance, sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import body_from_provenance, sample_population
     from usdbody.method.modifier import BodyModifier, measure_params
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.bodies import LoadedBody

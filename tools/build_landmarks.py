@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from usdbody.method.anthropometry import GirthLandmark, Landmarks  # noqa: E402
-from usdbody.makehuman.source.source import MakeHumanSource, Macros, evaluate_placements  # noqa: E402
+from usdbody.makehuman.source import MakeHumanSource, Macros, evaluate_placements  # noqa: E402
 
 N_BODY = 13380
 RIG = "game_engine"

@@ -33,7 +33,7 @@ POSE = "poses/game_engine_fk/t-pose.json"
 
 
 def rig_from_source(source_dir: Path):
-    from usdbody.makehuman.source.source import MakeHumanSource, build_template
+    from usdbody.makehuman.source import MakeHumanSource, build_template
 
     template, _ = build_template(MakeHumanSource(source_dir), rig="game_engine")
     return template.rig

@@ -27,8 +27,8 @@ SEED = 777
 def build(out: Path = OUT) -> Path:
     import trimesh
 
-    from usdbody.makehuman.source.source import MakeHumanSource
-    from usdbody.makehuman.source.population import sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+    from usdbody.makehuman.population import sample_population
     from usdbody.registration.synthetic import make_scan
     from usdbody.usdio import skel as skel_io
 

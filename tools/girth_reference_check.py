@@ -24,7 +24,7 @@ from scipy.spatial import ConvexHull, Delaunay
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from usdbody.method.anthropometry import GIRTH_NAMES, _plane_basis, load_landmarks, measure  # noqa: E402
-from usdbody.makehuman.source.source import MakeHumanSource, Macros  # noqa: E402
+from usdbody.makehuman.source import MakeHumanSource, Macros  # noqa: E402
 
 
 def triangles(counts, indices):

@@ -30,8 +30,8 @@ import numpy as np
 
 from usdbody.cli import main
 from usdbody.method.evaluation import identity_test
-from usdbody.makehuman.source.source import MakeHumanSource
-from usdbody.makehuman.source.population import body_from_provenance, sample_population
+from usdbody.makehuman.source import MakeHumanSource
+from usdbody.makehuman.population import body_from_provenance, sample_population
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.model import read_model
 

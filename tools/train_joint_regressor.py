@@ -22,8 +22,8 @@ import numpy as np
 
 from usdbody.method import jointregressor as jr
 from usdbody.method.bodyvector import weighted_joints
-from usdbody.makehuman.source.source import MakeHumanSource, build_template
-from usdbody.makehuman.source.population import sample_population
+from usdbody.makehuman.source import MakeHumanSource, build_template
+from usdbody.makehuman.population import sample_population
 from usdbody.types import BodySet
 
 REPO = Path(__file__).resolve().parents[1]
