@@ -12,7 +12,7 @@ from ..errors import ComputationError, ParameterError, SourceError
 from .source import Macros, MakeHumanSource, evaluate_placements, macro_target_weights
 from ..types import SEXES, BodySet, Template
 
-GENERATOR = "usdbody.makehuman.population"
+GENERATOR = "usdbody.makehuman_population"  # as recorded in sets' provenance (a name, not a module path)
 
 # Slider ranges per sex. Measured statures (age 0.5, no local modifiers) are 159 cm
 # (women) and 173 cm (men) at height 0.5, changing about 74 cm per unit below 0.5 and
