@@ -564,3 +564,22 @@ def test_15_failed_demo_leaves_no_folder_and_keeps_the_exit_code(tmp_path, capfd
     err = refused(["demo", "--samples", samples, "--out", "demo_out"], capfd, tmp_path, 2, "step failed",
                   "template.usda", "no SkelRoot")
     assert not (tmp_path / "demo_out").exists(), err
+
+
+def test_02_the_cached_dependencies_follow_edits_to_any_layer(tmp_path):
+    """input_files() reuses a closure only while every file in it is unchanged."""
+    from usdbody.errors import OutputError
+    from usdbody.usdio.stage import input_files, protect_inputs
+
+    (tmp_path / "b.usda").write_text("#usda 1.0\n")
+    (tmp_path / "c.usda").write_text("#usda 1.0\n")
+    (tmp_path / "a.usda").write_text("#usda 1.0\n(\n    subLayers = [@./b.usda@]\n)\n")
+    (tmp_path / "wrap.usda").write_text("#usda 1.0\n(\n    subLayers = [@./a.usda@]\n)\n")
+    real = {n: os.path.realpath(tmp_path / n) for n in ("a.usda", "b.usda", "c.usda")}
+    assert set(input_files(tmp_path / "wrap.usda")) >= {real["a.usda"], real["b.usda"]}
+    protect_inputs(tmp_path / "c.usda", tmp_path / "wrap.usda")  # c is no input yet
+    # A layer deep in the closure now pulls in c: the cached closure must not be used.
+    (tmp_path / "a.usda").write_text("#usda 1.0\n(\n    subLayers = [@./b.usda@, @./c.usda@]\n)\n")
+    assert real["c.usda"] in input_files(tmp_path / "wrap.usda")
+    with pytest.raises(OutputError):
+        protect_inputs(tmp_path / "c.usda", tmp_path / "wrap.usda")

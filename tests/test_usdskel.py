@@ -141,3 +141,18 @@ def test_sample_template_rewrites_byte_for_byte(tmp_path):
     src = SAMPLE / "template.usda"
     out = skel_io.write_template(skel_io.read_template(src), tmp_path / "t.usda")
     assert out.read_bytes() == src.read_bytes()
+
+
+def test_unique_rows_is_numpys_unique_by_rows(sample_template):
+    from usdbody.usdio.skel import unique_rows
+
+    rng = np.random.default_rng(3)
+    cases = [np.ascontiguousarray(sample_template.uvs, dtype=np.float32)]
+    cases += [rng.integers(-3, 3, (int(rng.integers(1, 400)), 2)).astype(np.float32) / 2 for _ in range(30)]
+    cases += [rng.integers(0, 4, (200, 3)).astype(np.float64)]
+    for a in cases:
+        values, inverse = np.unique(a, axis=0, return_inverse=True)
+        got_values, got_inverse = unique_rows(a)
+        np.testing.assert_array_equal(got_values, values)
+        np.testing.assert_array_equal(got_inverse, inverse.reshape(-1))
+        np.testing.assert_array_equal(got_values[got_inverse], a)

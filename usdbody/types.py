@@ -10,7 +10,7 @@ Conventions used everywhere in usdbody:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Mapping
 
@@ -38,6 +38,25 @@ def _info(d):
     return MappingProxyType(dict(d or {}))
 
 
+def _plain(v):
+    if isinstance(v, MappingProxyType):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, tuple):
+        return tuple(_plain(x) for x in v)
+    return v
+
+
+def reduce_through_init(obj):
+    """``__reduce__`` of a frozen dataclass: unpickled through its constructor.
+
+    The arrays then come back read-only and owning their data, as the constructor makes them, so
+    the caches keyed on frozen arrays (skinning matrices, checked topologies, measuring bands)
+    also hit on a Dask worker that received the object; plain unpickling gives writeable arrays,
+    which those caches must not trust. Mapping proxies, which pickle cannot carry, travel as dicts.
+    """
+    return type(obj), tuple(_plain(getattr(obj, f.name)) for f in fields(obj) if f.init)
+
+
 @dataclass(frozen=True, eq=False)
 class Rig:
     """A skeleton.
@@ -56,6 +75,8 @@ class Rig:
     parents: np.ndarray
     bind_transforms: np.ndarray
     rest_transforms: np.ndarray
+
+    __reduce__ = reduce_through_init
 
     def __post_init__(self):
         object.__setattr__(self, "joint_paths", tuple(str(p) for p in self.joint_paths))
@@ -91,6 +112,8 @@ class JointRegressor:
 
     indices: np.ndarray
     weights: np.ndarray
+
+    __reduce__ = reduce_through_init
 
     def __post_init__(self):
         object.__setattr__(self, "indices", _frozen(self.indices, np.int32))
@@ -135,6 +158,8 @@ class Template:
     name: str = "Template"
     info: Mapping = field(default_factory=dict)
     joint_regressor: JointRegressor | None = None
+
+    __reduce__ = reduce_through_init
 
     def __post_init__(self):
         object.__setattr__(self, "points", _frozen(self.points, np.float64))
@@ -183,6 +208,8 @@ class BodySet:
     provenance: tuple = ()
     reference_joints: np.ndarray | None = None
 
+    __reduce__ = reduce_through_init
+
     def __post_init__(self):
         object.__setattr__(self, "names", tuple(str(n) for n in self.names))
         object.__setattr__(self, "sexes", tuple(str(s) for s in self.sexes))
@@ -214,6 +241,8 @@ class BodyVectors:
     translations: np.ndarray
     scales: np.ndarray
     displacements: np.ndarray
+
+    __reduce__ = reduce_through_init
 
     def __post_init__(self):
         object.__setattr__(self, "translations", _frozen(self.translations, np.float64))

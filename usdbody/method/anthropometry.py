@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import InputError, ParameterError, TopologyError
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
 from .sections import band_for, heights, polygon_hulls, qhull_hulls, section_points
-from ..types import SEXES
+from ..types import SEXES, reduce_through_init
 
 MEASUREMENT_FIELDS = (
     "stature_cm",
@@ -110,6 +110,8 @@ class GirthLandmark:
     seed: np.ndarray
     weights: Mapping = field(default_factory=dict)
 
+    __reduce__ = reduce_through_init
+
     def __post_init__(self):
         for f in _SET_FIELDS:
             object.__setattr__(self, f, _frozen_ints(getattr(self, f)))
@@ -187,6 +189,8 @@ class Landmarks:
     regions: Mapping
     girths: Mapping
     info: Mapping
+
+    __reduce__ = reduce_through_init
 
     def __post_init__(self):
         regions = {str(k): _frozen_ints(v) for k, v in dict(self.regions).items()}

@@ -75,6 +75,20 @@ def author_mesh_static(mesh: UsdGeom.Mesh, template: Template) -> None:
     UsdSkel.BindingAPI.Apply(mesh.GetPrim()).CreateJointsAttr(Vt.TokenArray(list(template.rig.joint_paths)))
 
 
+def unique_rows(a: np.ndarray) -> tuple:
+    """np.unique(a, axis=0, return_inverse=True) of a (n, k) array: rows in lexicographic order,
+    and (n,) indices into them. A stable lexsort, a tenth of np.unique's time on the body's UVs
+    (which sorts the rows as structured records)."""
+    a = np.asarray(a)
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(len(s), dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    inverse = np.empty(len(a), dtype=np.intp)
+    inverse[order] = np.cumsum(new) - 1
+    return s[new], inverse
+
+
 def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
     """Face-varying ``primvars:st``, indexed when that stores fewer bytes.
 
@@ -82,8 +96,7 @@ def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
     """
     uvs = np.ascontiguousarray(uvs, dtype=np.float32)
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
-    # np.unique sorts, so the indexed form is deterministic.
-    values, inverse = np.unique(uvs, axis=0, return_inverse=True)
+    values, inverse = unique_rows(uvs)
     if values.nbytes + inverse.size * 4 < uvs.nbytes:
         st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(values)))
         st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(inverse.reshape(-1), dtype=np.int32)))

@@ -233,6 +233,52 @@ def check_composition(stage: Usd.Stage, path) -> None:
         raise UsdFormatError(f"{path}: does not compose: {errors[0]}{more}")
 
 
+# (real path) -> (signature, files): the dependency closure of an input, reused while no file in it
+# has changed (same mtime, size and inode); batch workers protect the same model and template for
+# every job. A closure with paths that resolved to nothing is never cached.
+_DEPENDENCIES: dict = {}
+
+
+def _signature(paths) -> tuple:
+    out = []
+    for p in paths:
+        try:
+            st = os.stat(p)
+            out.append((p, st.st_mtime_ns, st.st_size, st.st_ino))
+        except OSError:
+            out.append((p, None))
+    return tuple(out)
+
+
+def _dependencies(path: Path, keep: list) -> list:
+    """input_files() of one path; the layers it opened are appended to ``keep``, so that the next
+    input's closure finds them open instead of parsing them again."""
+    real = os.path.realpath(path)
+    files = [real]
+    if path.suffix.lower() not in USD_SUFFIXES or not path.is_file() or _text_encoding_problem(path):
+        return files
+    hit = _DEPENDENCIES.get(real)
+    if hit is not None and _signature(p for p, *_ in hit[0]) == hit[0]:
+        return list(hit[1])
+    try:
+        from pxr import UsdUtils
+
+        with quiet_usd():
+            layers, assets, unresolved = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(path)))
+    except Exception:
+        return files
+    keep.extend(layers)
+    for item in [lyr.realPath for lyr in layers] + [str(a) for a in assets]:
+        if item and not Sdf.Layer.IsAnonymousLayerIdentifier(item):
+            files.append(os.path.realpath(item))
+    files = list(dict.fromkeys(files))
+    if not unresolved:  # a path that resolves to nothing now might name a file later: not cached
+        if len(_DEPENDENCIES) > 64:
+            _DEPENDENCIES.clear()
+        _DEPENDENCIES[real] = (_signature(files), tuple(files))
+    return files
+
+
 def input_files(path) -> list:
     """Every local file an input pulls in: itself and, for USD, every layer of its layer stack and the
     layers and assets its sublayers, references, payloads and asset attributes name, recursively.
@@ -240,26 +286,13 @@ def input_files(path) -> list:
     Returns resolved real paths (symlinks followed). A file that cannot be read yields only itself:
     the command's reader reports the problem.
     """
-    path = Path(path)
-    files = [os.path.realpath(path)]
-    if path.suffix.lower() not in USD_SUFFIXES or not path.is_file() or _text_encoding_problem(path):
-        return files
-    try:
-        from pxr import UsdUtils
-
-        with quiet_usd():
-            layers, assets, _ = UsdUtils.ComputeAllDependencies(Sdf.AssetPath(str(path)))
-    except Exception:
-        return files
-    for item in [lyr.realPath for lyr in layers] + [str(a) for a in assets]:
-        if item and not Sdf.Layer.IsAnonymousLayerIdentifier(item):
-            files.append(os.path.realpath(item))
-    return list(dict.fromkeys(files))
+    return _dependencies(Path(path), [])
 
 
 def protect_inputs(out, *inputs) -> None:
     """OutputError when ``out`` is any input or any file an input pulls in (see :func:`input_files`)."""
-    files = [f for given in inputs if given for f in input_files(given)]
+    keep = []  # layers shared by several inputs (a model and its template) are parsed once
+    files = [f for given in inputs if given for f in _dependencies(Path(given), keep)]
     refuse_overwriting_inputs(out, *files)
 
 
