@@ -45,21 +45,33 @@ def main() -> None:
                         "--examples", str(SAMPLE / "examples_female.usdc"), "--out", str(model)], check=True,
                        capture_output=True, cwd=tempfile.gettempdir())
 
-        def modify(out):
+        def modify(out, model=model):
             return [sys.executable, "-m", "usdbody", "modify", str(model), str(SAMPLE / "examples_female.usdc"),
                     "--body", "female_007", "--variant", "heavy:fat_percent=35", "--variant", "slim:fat_percent=20",
                     "--variant", "tall:stature_cm=175", "--out", str(d / out)]
 
+        # As after `pip install`, with bytecode caches: one warm-up run of each writes them (a
+        # machine with PYTHONDONTWRITEBYTECODE=1 would otherwise compile usdbody on every run).
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         base_env = None
+        base_model = d / "base_female.usdc"
         if tree is not None:
-            base_env = dict(os.environ, PYTHONPATH=str(tree))
+            base_env = dict(env, PYTHONPATH=str(tree))
+            # the base reads only models of its own layout: it fits its own
+            subprocess.run([sys.executable, "-m", "usdbody", "fit", "--template", str(SAMPLE / "template.usda"),
+                            "--examples", str(SAMPLE / "examples_female.usdc"), "--out", str(base_model)],
+                           check=True, capture_output=True, cwd=tempfile.gettempdir(), env=base_env)
+        wall(FLOOR, env)
+        wall(modify("warm.usdc"), env)
+        if base_env is not None:
+            wall(modify("warm_base.usdc", base_model), base_env)
         times = {"floor": [], "usdc": [], "usda": [], "base usdc": []}
         for i in range(args.rounds):
-            times["floor"].append(wall(FLOOR))
-            times["usdc"].append(wall(modify(f"out{i}.usdc")))
-            times["usda"].append(wall(modify(f"out{i}.usda")))
+            times["floor"].append(wall(FLOOR, env))
+            times["usdc"].append(wall(modify(f"out{i}.usdc"), env))
+            times["usda"].append(wall(modify(f"out{i}.usda"), env))
             if base_env is not None:
-                times["base usdc"].append(wall(modify(f"base{i}.usdc"), base_env))
+                times["base usdc"].append(wall(modify(f"base{i}.usdc", base_model), base_env))
         best = {k: min(v) for k, v in times.items() if v}
     floor = best["floor"]
     print(f"best of {args.rounds} interleaved runs (wall, interpreter start included)")

@@ -59,3 +59,19 @@ def test_no_command_overwrites_its_inputs(tmp_path, capsys, female_model_path):
         assert len(err) == 1 and "also an input" in err[0], err
     for p, data in before.items():
         assert open(p, "rb").read() == data, p
+
+
+def test_each_command_builds_alone_with_the_same_options(capsys):
+    """main() builds only the subcommand it runs; that parser is the one the full parser holds."""
+    import importlib
+
+    from usdbody.cli import COMMANDS, build_parser, command_module
+
+    full = build_parser()
+    sub = next(a for a in full._actions if a.dest == "command")
+    for module in COMMANDS:
+        name = importlib.import_module(f"usdbody.commands.{module}").NAME
+        assert command_module(name) == module
+        alone = next(a for a in build_parser(module)._actions if a.dest == "command").choices[name]
+        assert alone.format_help() == sub.choices[name].format_help()
+    assert command_module("modfy") is None and command_module("export_variant") is None

@@ -50,7 +50,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"usdbody: error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_module(name: str) -> str | None:
+    """The module under usdbody.commands of a command name as typed (``export-variant``), or None."""
+    module = name.replace("-", "_")
+    return module if module in COMMANDS and name == module.replace("_", "-") else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line, or (``only``, a command's module name) the one subcommand being run:
+    each command's options import what its help needs, so building all 24 costs a quarter second."""
     parser = _Parser(prog="usdbody", description=(
         "Identity-preserving body-shape modification for UsdSkel assets: make a registered body fatter or "
         "thinner, change its hip-to-waist ratio or stature, and get back animatable USD variants."))
@@ -58,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"usdbody {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMANDS:
+    for name in (only,) if only else COMMANDS:
         try:
             mod = importlib.import_module(f".commands.{name}", __package__)
         except ModuleNotFoundError as exc:
@@ -131,7 +139,8 @@ def _silence_stdout():
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(command_module(str(argv[0])) if argv else None)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
@@ -153,7 +162,9 @@ def main(argv=None) -> int:
     on_main = threading.current_thread() is threading.main_thread()
     old_term = signal.signal(signal.SIGTERM, _on_sigterm) if on_main else None
     try:
-        with threadpool_limits(limits=1), _quiet_cpp_stderr():
+        from .usdio import holding_layers
+
+        with threadpool_limits(limits=1), _quiet_cpp_stderr(), holding_layers():
             rc = int(args._run(args) or 0)
         sys.stdout.flush()  # here, not at exit, so a closed pipe is caught below
         return rc

@@ -89,7 +89,9 @@ def run_job(job: dict, loaded) -> dict:
         final = Path(job["out_dir"]) / job["output"]
         parser = command_parser(job["command"])
         mod = importlib.import_module(f"..commands.{job['command']}", __package__)
-        with atomic_path(final) as tmp:
+        from ..usdio import holding_layers
+
+        with atomic_path(final) as tmp, holding_layers():
             args = parser.parse_args(job["argv"] + ["--out", tmp, "--json"])
             import contextlib
 

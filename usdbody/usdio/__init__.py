@@ -1,1 +1,23 @@
 """USD input and output: the only package in usdbody that imports pxr."""
+
+import contextlib
+
+# Layers input protection opened during the current command (None outside one); see holding_layers.
+_held = None
+
+
+@contextlib.contextmanager
+def holding_layers():
+    """Within the block, the layers that input protection opens stay open, so the readers that come
+    next find them parsed (Sdf's layer registry hands out a layer that is already open) instead of
+    parsing every input twice. Released at the end: the next command reads the files afresh.
+    Imports no pxr, so commands without USD pay nothing."""
+    global _held
+    outer = _held
+    if outer is None:
+        _held = []
+    try:
+        yield
+    finally:
+        if outer is None:
+            _held = None

@@ -291,7 +291,11 @@ def input_files(path) -> list:
 
 def protect_inputs(out, *inputs) -> None:
     """OutputError when ``out`` is any input or any file an input pulls in (see :func:`input_files`)."""
-    keep = []  # layers shared by several inputs (a model and its template) are parsed once
+    from . import _held
+
+    # Layers shared by several inputs (a model and its template) are parsed once; within a command
+    # (usdio.holding_layers) they stay open for its readers.
+    keep = _held if _held is not None else []
     files = [f for given in inputs if given for f in _dependencies(Path(given), keep)]
     refuse_overwriting_inputs(out, *files)
 
