@@ -14,10 +14,8 @@ def holding_layers():
     Imports no pxr, so commands without USD pay nothing."""
     global _held
     outer = _held
-    if outer is None:
-        _held = []
+    _held = []  # a command run inside another (the demo's steps) holds and releases its own
     try:
         yield
     finally:
-        if outer is None:
-            _held = None
+        _held = outer
