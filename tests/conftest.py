@@ -151,3 +151,15 @@ def same_text_but_rounding(a: str, b: str, rtol=1e-9, atol=1e-9):
     assert x.shape == y.shape
     bad = ~np.isclose(x, y, rtol=rtol, atol=atol)
     assert not bad.any(), f"{bad.sum()} numbers differ, the worst by {np.abs(x - y)[bad].max():g}"
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A dask.distributed Client of an in-process LocalCluster, 2 single-threaded workers talking inproc
+    (no sockets); the module is skipped without Dask."""
+    distributed = pytest.importorskip("dask.distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()

@@ -9,17 +9,7 @@ import pytest
 
 from conftest import SAMPLE
 
-distributed = pytest.importorskip("dask.distributed")
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                       dashboard_address=None)  # inproc transport: no sockets
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
+pytest.importorskip("dask.distributed")
 
 
 def _batch(argv, client, capsys):

@@ -8,16 +8,7 @@ import json
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("dask.distributed")
-
-
-@pytest.fixture(scope="module")
-def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
+pytest.importorskip("dask.distributed")
 
 
 def _crowd(argv, client, capsys):

@@ -119,7 +119,11 @@ def regression_table(model) -> tuple:
     Columns ``group, component, n, r2, f_ratio, f_p_value, intercept, intercept_se``, then
     ``<param>, <param>_se, <param>_t, <param>_p`` per parameter.
     """
-    r = model.regression_
+    return _fit_table(model.regression_)
+
+
+def _fit_table(r) -> tuple:
+    """(header, rows) of a fitted WLS regression (usdbody.method.regression), one row per response."""
     header = ["group", "component", "n", "r2", "f_ratio", "f_p_value", "intercept", "intercept_se"]
     for p in r.param_names:
         header += [p, f"{p}_se", f"{p}_t", f"{p}_p"]
@@ -142,18 +146,7 @@ def person_regression_table(model) -> tuple:
     """
     if model.person_ is None:
         return None
-    r = model.person_.fit
-    header = ["group", "component", "n", "r2", "f_ratio", "f_p_value", "intercept", "intercept_se"]
-    for p in r.param_names:
-        header += [p, f"{p}_se", f"{p}_t", f"{p}_p"]
-    rows = []
-    for i, name in enumerate(r.response_names):
-        group, index = split_response(name)
-        row = [group, index, int(r.n), r.r2[i], r.f_ratio[i], r.f_p_value[i], r.coef[i, 0], r.se[i, 0]]
-        for j in range(1, r.n_params + 1):
-            row += [r.coef[i, j], r.se[i, j], r.t[i, j], r.p_values[i, j]]
-        rows.append(row)
-    return header, rows
+    return _fit_table(model.person_.fit)
 
 
 def person_markdown(model) -> list:
