@@ -46,20 +46,6 @@ def add_arguments(p):
     add_json_argument(p)
 
 
-def open_out_dir(path):
-    from pathlib import Path
-
-    from ..errors import OutputError
-
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot be created ({exc.strerror or exc})") from None
-    return out
-
 
 def run(args, client=None) -> int:
     import sys
@@ -71,7 +57,9 @@ def run(args, client=None) -> int:
 
     t0 = time.perf_counter()
     read_rows(args.manifest)  # a missing or malformed manifest fails before a cluster starts
-    out = open_out_dir(args.out)
+    from .report import output_folder
+
+    out = output_folder(args.out)
     if client is None:
         client = lambda: dask_client(args.scheduler, args.workers)  # noqa: E731 - started only if a job runs
     summary = run_batch(args.manifest, out, client, args.resume, args.progress, "." + args.format)

@@ -63,7 +63,6 @@ def run(args, client=None) -> int:
     from ..errors import ComputationError, ParameterError
     from ..method.modifier import parse_variant_spec
     from ..usdio.stage import valid_identifier
-    from .batch import open_out_dir
     from .modify import load_model_and_template
 
     t0 = time.perf_counter()
@@ -92,7 +91,9 @@ def run(args, client=None) -> int:
         model.parameter_vector(values, base=np.array([q.mean for q in model.parameters_]), what=f"--variant {n}")
     dist = distribution(model, moments, corr)
     x, r = draw_people(model, dist, args.count, args.seed)
-    out = open_out_dir(args.out)
+    from .report import output_folder
+
+    out = output_folder(args.out)
     width = max(3, len(str(args.count - 1)))
     people = [f"{args.prefix}_{i:0{width}d}" for i in range(args.count)]
     files = [f"{n}.{args.format}" for n in people]
