@@ -13,7 +13,6 @@ the in-memory SVD to about (σ_{l+1}/σ_k)^(2q) — round-off in practice — an
 
 from __future__ import annotations
 
-import os
 import tempfile
 from pathlib import Path
 

@@ -140,7 +140,6 @@ def _rigged_bodies(stage, path, args):
     from ..errors import InputError
     from ..render.preview import PreviewBody
     from ..usdio import skel as skel_io
-    from ..usdio import stage as stage_io
     from ..usdio.bodies import variant_names
 
     if args.body:

@@ -12,7 +12,7 @@ from .anthropometry import MEASUREMENT_FIELDS, Landmarks, measure, template_land
 from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
 from ..errors import ParameterError, SkeletonMismatchError, TopologyError
-from .guards import REFUSE_SDS, ExtrapolationWarning, check_identifiable, check_targets
+from .guards import REFUSE_SDS, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
 from .personal import DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, cross_validate, fit_person_terms
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune

@@ -6,7 +6,7 @@ import csv
 import io
 from pathlib import Path
 
-from ..atomic import write_bytes, write_text
+from ..atomic import write_text
 from ..method.anthropometry import SHORT
 
 

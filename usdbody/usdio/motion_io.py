@@ -301,7 +301,6 @@ def animate_asset(asset_path, motion: Motion, out_path, *, name: str = "Motion",
         channels.append(_channels(r.local, k, body.rig.parents, where))
     blend_shapes = _blend_shape_names(root)
     mesh_path = skel_io._skinned_mesh(root, where).GetPrim().GetPath()
-    mesh_prim = src.GetPrimAtPath(mesh_path)
     spaces = (_space_map(skel_prim, root),)
 
     layer, made_absolute = _copy_layer(src.GetRootLayer())

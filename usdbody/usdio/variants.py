@@ -29,7 +29,7 @@ from ..types import Template
 from ..atomic import same_file
 from . import skel as skel_io
 from . import stage as stage_io
-from .bodies import VARIANT_ORDER, ordered_variants, read_variant, variant_names
+from .bodies import VARIANT_ORDER, read_variant, variant_names
 from ._plugin import require_schema
 
 VARIANT_SET = "bodyShape"
