@@ -14,7 +14,8 @@ import numpy as np
 from _common import ROOT, SAMPLE, best_of, report
 
 from usdbody.adopt.adopt import adopt
-from usdbody.method.anthropometry import measure, template_landmarks
+from usdbody.method.anthropometry import measure
+from usdbody.method.landmarks import template_landmarks
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.examples import read_examples
 

@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from usdbody.method.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, measure
+from usdbody.method.landmarks import load_landmarks
 from usdbody.makehuman.source import MakeHumanSource, Macros
 
 

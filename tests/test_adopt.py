@@ -11,7 +11,8 @@ import pytest
 from usdbody.adopt.carry import surface_regressor
 from usdbody.adopt.register import part_labels
 from usdbody.adopt.surface import closest_points, triangulate
-from usdbody.method.anthropometry import Landmarks, measure, template_landmarks
+from usdbody.method.anthropometry import measure
+from usdbody.method.landmarks import Landmarks, template_landmarks
 from usdbody.cli import main
 from usdbody.usdio import skel as skel_io
 from usdbody.usdio.surface_map import read_surface_maps

@@ -9,15 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from usdbody.method.anthropometry import (
-    GIRTH_NAMES,
-    MEASUREMENT_FIELDS,
-    Landmarks,
-    girth,
-    hodgdon_fat_percent,
-    load_landmarks,
-    measure,
-)
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, girth, hodgdon_fat_percent, measure
+from usdbody.method.landmarks import GIRTH_NAMES, Landmarks, load_landmarks
 from usdbody.errors import InputError, ParameterError, TopologyError
 
 REPO = Path(__file__).resolve().parents[1]

@@ -10,7 +10,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull
 
-from usdbody.method.anthropometry import MEASUREMENT_FIELDS, load_landmarks, measure
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, measure
+from usdbody.method.landmarks import load_landmarks
 from usdbody.method.sections import (
     SectionPoints,
     chain_labels,

@@ -44,7 +44,8 @@ def adopted(work: Path):
 
 
 def measurements(tpl: Path) -> dict:
-    from usdbody.method.anthropometry import measure, template_landmarks
+    from usdbody.method.anthropometry import measure
+    from usdbody.method.landmarks import template_landmarks
     from usdbody.usdio import skel as skel_io
 
     ref = skel_io.read_template(SAMPLE / "template.usda")

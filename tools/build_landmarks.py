@@ -19,7 +19,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from usdbody.method.anthropometry import GirthLandmark, Landmarks  # noqa: E402
+from usdbody.method.landmarks import GirthLandmark, Landmarks
 from usdbody.makehuman.source import MakeHumanSource, Macros, evaluate_placements  # noqa: E402
 
 N_BODY = 13380

@@ -23,7 +23,8 @@ from scipy.spatial import ConvexHull, Delaunay
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from usdbody.method.anthropometry import GIRTH_NAMES, _plane_basis, load_landmarks, measure  # noqa: E402
+from usdbody.method.anthropometry import _plane_basis, measure  # noqa: E402
+from usdbody.method.landmarks import GIRTH_NAMES, load_landmarks
 from usdbody.makehuman.source import MakeHumanSource, Macros  # noqa: E402
 
 

@@ -160,7 +160,8 @@ def body_problem(points, *, sex=None, counts=None, indices=None, hints: Hints = 
     why = geometry_problem(points, hints, reference)
     if why or sex is None or counts is None or indices is None:
         return why
-    from .method.anthropometry import load_landmarks, measure
+    from .method.anthropometry import measure
+    from .method.landmarks import load_landmarks
 
     lm = load_landmarks() if landmarks is None else landmarks
     if lm.n_vertices != len(points):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..method.anthropometry import LANDMARKS_INFO_KEY, template_landmarks
+from ..method.landmarks import LANDMARKS_INFO_KEY, template_landmarks
 from ..errors import InputError
 from ..types import SEXES, Template, topology_checksum
 from .carry import carry_landmarks, carry_regressor, match_joints, refine_regressor

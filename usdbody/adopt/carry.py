@@ -7,7 +7,7 @@ import json
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..method.anthropometry import GirthLandmark, Landmarks
+from ..method.landmarks import GirthLandmark, Landmarks
 from ..errors import InputError
 from ..types import JointRegressor
 from .surface import SurfaceMap

@@ -150,7 +150,8 @@ def fit_chunked(model, template, chunks, chunk: int = 200, progress=None, folder
     chunks : iterable of (BodySet, where) — e.g. :func:`usdbody.usdio.example_chunks.iter_chunks`;
     each chunk is checked (the plausibility guard), measured and decomposed, then dropped.
     """
-    from ..method.anthropometry import MEASUREMENT_FIELDS, measure, template_landmarks
+    from ..method.anthropometry import MEASUREMENT_FIELDS, measure
+    from ..method.landmarks import template_landmarks
     from ..method.bodyvector import decompose
     from ..plausibility import check_body, check_measurements
 

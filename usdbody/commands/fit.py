@@ -117,7 +117,8 @@ def run(args) -> int:
             bodies = examples_io.read_examples(examples, template)
             # The plausibility guard, before anything is fitted: each body's shape in space, then its
             # measurements (measured once here and handed to the fit).
-            from ..method.anthropometry import measure, template_landmarks
+            from ..method.anthropometry import measure
+            from ..method.landmarks import template_landmarks
             from ..plausibility import check_body, check_measurements
 
             steps.say("checking the bodies")

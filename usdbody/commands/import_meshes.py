@@ -32,7 +32,8 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..method.anthropometry import measure, template_landmarks
+    from ..method.anthropometry import measure
+    from ..method.landmarks import template_landmarks
     from ..errors import ParameterError
     from ..plausibility import IMPORT_OPTIONS, check_body, check_measurements
     from ..meshfiles import read_mesh_points

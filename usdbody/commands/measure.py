@@ -47,7 +47,8 @@ def measure_loaded(bodies, template=None):
     own asset's, else the package's (MakeHuman's topology)."""
     import numpy as np
 
-    from ..method.anthropometry import measure, template_landmarks
+    from ..method.anthropometry import measure
+    from ..method.landmarks import template_landmarks
 
     first = bodies[0]
     lm = template_landmarks(template if template is not None else first.rigged, n_vertices=len(first.points),

@@ -8,7 +8,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .anthropometry import MEASUREMENT_FIELDS, Landmarks, measure, template_landmarks
+from .anthropometry import MEASUREMENT_FIELDS, measure
+from .landmarks import Landmarks, template_landmarks
 from .bodyvector import decompose, joint_positions, reconstruct
 from .calibration import CalibrationResult, calibrate, parse_constraints
 from ..errors import ParameterError, SkeletonMismatchError, TopologyError
