@@ -75,3 +75,21 @@ def test_each_command_builds_alone_with_the_same_options(capsys):
         alone = next(a for a in build_parser(module)._actions if a.dest == "command").choices[name]
         assert alone.format_help() == sub.choices[name].format_help()
     assert command_module("modfy") is None and command_module("export_variant") is None
+
+
+def test_only_usdio_imports_pxr():
+    """The house rule, checked on the source: every other module is pure numpy (or calls usdio)."""
+    import ast
+
+    from conftest import REPO
+
+    offenders = []
+    for path in sorted((REPO / "usdbody").rglob("*.py")):
+        if "usdio" in path.relative_to(REPO / "usdbody").parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            if any(n == "pxr" or n.startswith("pxr.") for n in names):
+                offenders.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    assert not offenders, offenders

@@ -35,14 +35,12 @@ def _posed(args):
     """(name, points (n, 3) metres Y-up, counts, indices) of the posed body."""
     import math
 
-    from pxr import Usd
-
     from ..errors import InputError, ParameterError
     from ..usdio import examples as examples_io
     from ..usdio import skel as skel_io
     from ..usdio import stage as stage_io
     from ..usdio.animation import posed_points
-    from ..usdio.bodies import variant_names
+    from ..usdio.bodies import variant_names, variant_selected
 
     if not math.isfinite(args.posed):
         raise ParameterError(f"--posed {args.posed}: expected a finite time code")
@@ -51,19 +49,14 @@ def _posed(args):
         raise InputError(f"{args.file}: a correspondence set has no skeleton animation; --posed needs an "
                          f"animated asset (from `usdbody animate`)")
     root = skel_io.find_skel_root(stage, args.prim)
-    session = stage.GetSessionLayer()
     if args.variant:
         names = variant_names(stage, root, args.variant_set)
         if args.variant not in names:
             raise InputError(f"{args.file}: {root.GetPath()} has no variant {args.variant!r} in "
                              f"{args.variant_set!r} (variants: {', '.join(names) or 'none'})")
-        with Usd.EditContext(stage, session):
-            root.GetVariantSets().GetVariantSet(args.variant_set).SetVariantSelection(args.variant)
-    try:
+    with variant_selected(stage, root, args.variant or None, args.variant_set):
         t = skel_io.template_from_prim(stage, root)
         pts = posed_points(stage, root, float(args.posed))
-    finally:
-        session.Clear()
     return root.GetName(), pts, t.face_vertex_counts, t.face_vertex_indices
 
 

@@ -91,56 +91,15 @@ def _set_bodies(stage, path, args):
     return out, (np.asarray(counts), np.asarray(indices)), notes
 
 
-def _posed(stage, root, time):
-    """UsdSkel's skinned points (n, 3) and joint positions (m, 3) at ``time``, in stage units.
-
-    A fresh UsdSkel.Cache every call: a cache keeps stale data across variant switches.
-    """
-    import numpy as np
-    from pxr import Usd, UsdSkel
-
-    from ..errors import InputError
-    from ..usdio import stage as stage_io
-    from ..usdio.animation import usd_skinned_points
-
-    where = stage.GetRootLayer().identifier
-    cache = UsdSkel.Cache()
-    cache.Populate(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
-    bindings = [b for b in cache.ComputeSkelBindings(UsdSkel.Root(root), Usd.TraverseInstanceProxies())
-                if b.GetSkinningTargets()]
-    if not bindings:
-        raise InputError(f"{where}: {root.GetPath()} has no skinned mesh for UsdSkel to pose")
-    binding = bindings[0]
-    query = cache.GetSkelQuery(binding.GetSkeleton())
-    anim = query.GetAnimQuery()
-    if not anim or not len(anim.GetJointOrder()):
-        src = UsdSkel.BindingAPI(binding.GetSkeleton().GetPrim()).GetAnimationSourceRel().GetTargets()
-        raise InputError(f"{where}: {binding.GetSkeleton().GetPath()} has no joint animation"
-                         + (f" (its animationSource {src[0]} animates no joints)" if src else "")
-                         + "; --frame needs a bound SkelAnimation with joint channels")
-    samples = list(anim.GetJointTransformTimeSamples())
-    if samples and not samples[0] <= time.GetValue() <= samples[-1]:
-        import warnings
-
-        warnings.warn(f"{where}: frame {time.GetValue():g} is outside the animation's time samples "
-                      f"[{samples[0]:g}, {samples[-1]:g}]; USD holds the nearest sample")
-    mesh_path = binding.GetSkinningTargets()[0].GetPrim().GetPath()
-    points = usd_skinned_points(stage, mesh_path, time)
-    joints = np.array(query.ComputeJointSkelTransforms(time), dtype=np.float64).reshape(-1, 4, 4)[:, 3, :3]
-    # Skeleton space to metres Y-up through the Skeleton's world transform, as the rest shape is read.
-    frame = stage_io.local_to_internal(stage, binding.GetSkeleton().GetPrim(), where)
-    return stage_io.transform_points(points, frame), stage_io.transform_points(joints, frame)
-
-
 def _rigged_bodies(stage, path, args):
     """PreviewBody list of a rigged or variant asset, (face counts, indices), notes."""
     import numpy as np
-    from pxr import Usd
 
     from ..errors import InputError
     from ..render.preview import PreviewBody
     from ..usdio import skel as skel_io
-    from ..usdio.bodies import variant_names
+    from ..usdio.animation import posed_points
+    from ..usdio.bodies import variant_names, variant_selected
 
     if args.body:
         raise InputError(f"{path}: --body names a body of a correspondence set; this file is a rigged asset "
@@ -160,17 +119,12 @@ def _rigged_bodies(stage, path, args):
     chosen = [args.variant] if args.variant else (names or [None])
     param_attr = root.GetAttribute("usdBody:parameterNames")
     params = [str(p) for p in param_attr.Get()] if param_attr and param_attr.HasAuthoredValue() else []
-    session = stage.GetSessionLayer()
     out, topology = [], None
     for v in chosen:
-        if v is not None:
-            # Selected in the session layer (cleared below) so the file's own selection is untouched.
-            with Usd.EditContext(stage, session):
-                root.GetVariantSets().GetVariantSet(args.variant_set).SetVariantSelection(v)
-        try:
+        with variant_selected(stage, root, v, args.variant_set):
             t = skel_io.template_from_prim(stage, root)
             if args.frame is not None:
-                pts, joints = _posed(stage, root, Usd.TimeCode(args.frame))
+                pts, joints = posed_points(stage, root, float(args.frame), "--frame", joints=True)
             else:
                 # Rest shape where the skinning puts it: the mesh through its geomBindTransform.
                 gb = t.geom_bind_transform
@@ -178,8 +132,6 @@ def _rigged_bodies(stage, path, args):
                 joints = t.rig.bind_transforms[:, 3, :3]
             measured = root.GetAttribute("usdBody:measuredValues")
             values = list(measured.Get()) if measured and measured.HasAuthoredValue() else []
-        finally:
-            session.Clear()
         label = v if v is not None else root.GetName()
         if args.frame is not None:
             label += f"  t={args.frame:g}"

@@ -76,12 +76,14 @@ def usd_skinned_points(stage: Usd.Stage, mesh_path, time=Usd.TimeCode.Default())
     return np.array(points, dtype=np.float64)
 
 
-def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float) -> np.ndarray:
+def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float, option: str = "--posed", joints: bool = False):
     """The SkelRoot's skinned mesh posed at ``time`` by its bound SkelAnimation, as UsdSkel skins it.
 
     Returns (n_vertices, 3) float64 in metres, Y up: skeleton space through the Skeleton's world
-    transform, then the stage's metersPerUnit and upAxis (as the rest shape is read).
-    Raises UsdFormatError when the root has no skinned mesh or no joint animation to pose it.
+    transform, then the stage's metersPerUnit and upAxis (as the rest shape is read); with
+    ``joints``, also the (n_joints, 3) joint positions at ``time`` in the same frame.
+    Raises UsdFormatError, naming ``option``, when the root has no skinned mesh or no joint
+    animation to pose it. A time outside the animation's samples warns (USD holds the nearest).
     """
     import warnings
 
@@ -94,16 +96,23 @@ def posed_points(stage: Usd.Stage, root: Usd.Prim, time: float) -> np.ndarray:
                 if b.GetSkinningTargets()]
     if not bindings:
         raise UsdFormatError(f"{where}: {root.GetPath()} has no skinned mesh for UsdSkel to pose")
-    query = cache.GetSkelQuery(bindings[0].GetSkeleton())
+    skel = bindings[0].GetSkeleton()
+    query = cache.GetSkelQuery(skel)
     anim = query.GetAnimQuery()
     if not anim or not len(anim.GetJointOrder()):
-        raise UsdFormatError(f"{where}: {bindings[0].GetSkeleton().GetPath()} has no joint animation; "
-                             f"--posed needs a SkelAnimation with joint channels (bind one with `usdbody animate`)")
+        src = UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets()
+        raise UsdFormatError(f"{where}: {skel.GetPath()} has no joint animation"
+                             + (f" (its animationSource {src[0]} animates no joints)" if src else "")
+                             + f"; {option} needs a bound SkelAnimation with joint channels "
+                               f"(bind one with `usdbody animate`)")
     samples = list(anim.GetJointTransformTimeSamples())
     if samples and not samples[0] <= time <= samples[-1]:
         warnings.warn(f"{where}: frame {time:g} is outside the animation's time samples "
                       f"[{samples[0]:g}, {samples[-1]:g}]; USD holds the nearest sample")
     mesh_path = bindings[0].GetSkinningTargets()[0].GetPrim().GetPath()
     points = usd_skinned_points(stage, mesh_path, Usd.TimeCode(time))
-    frame = stage_io.local_to_internal(stage, bindings[0].GetSkeleton().GetPrim(), where)
-    return stage_io.transform_points(points, frame)
+    frame = stage_io.local_to_internal(stage, skel.GetPrim(), where)
+    if not joints:
+        return stage_io.transform_points(points, frame)
+    at = np.array(query.ComputeJointSkelTransforms(Usd.TimeCode(time)), dtype=np.float64).reshape(-1, 4, 4)
+    return stage_io.transform_points(points, frame), stage_io.transform_points(at[:, 3, :3], frame)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,6 +63,20 @@ def variant_names(stage: Usd.Stage, root: Usd.Prim, variant_set: str = DEFAULT_V
     if not vsets.HasVariantSet(variant_set):
         return []
     return ordered_variants(root, vsets.GetVariantSet(variant_set).GetVariantNames())
+
+
+@contextlib.contextmanager
+def variant_selected(stage: Usd.Stage, root: Usd.Prim, variant: str | None, variant_set: str = DEFAULT_VARIANT_SET):
+    """Within the block the stage shows ``variant`` (None: as authored), selected in the session layer,
+    which is cleared afterwards, so the file's own selection is untouched."""
+    session = stage.GetSessionLayer()
+    if variant is not None:
+        with Usd.EditContext(stage, session):
+            root.GetVariantSets().GetVariantSet(variant_set).SetVariantSelection(variant)
+    try:
+        yield
+    finally:
+        session.Clear()
 
 
 def read_variant(stage: Usd.Stage, root: Usd.Prim, variant: str, variant_set: str = DEFAULT_VARIANT_SET) -> Template:
