@@ -583,3 +583,25 @@ def test_02_the_cached_dependencies_follow_edits_to_any_layer(tmp_path):
     assert real["c.usda"] in input_files(tmp_path / "wrap.usda")
     with pytest.raises(OutputError):
         protect_inputs(tmp_path / "c.usda", tmp_path / "wrap.usda")
+
+
+@pytest.mark.parametrize("how, needle", [("index", "primvars:st cannot be read"),
+                                         ("count", "values for 53512 face corners")])
+def test_05_corrupt_uvs_are_refused(case, capfd, how, needle):
+    """UV indices beyond their values (UsdGeom flattens them to nothing), or UVs that are not one per
+    face corner: refused in words, not a crash while writing the variants (corpus case 'delete #12')."""
+    os.chdir(case)
+
+    def bad_uvs(stage):
+        st = UsdGeom.PrimvarsAPI(_mesh(stage)).GetPrimvar("st")
+        if how == "index":
+            idx = np.array(st.GetIndices(), dtype=np.int32)
+            idx[100] = 10 ** 9
+            st.SetIndices(Vt.IntArray.FromNumpy(idx))
+        else:
+            st.BlockIndices()
+            st.Set(Vt.Vec2fArray.FromNumpy(np.zeros((1000, 2), np.float32)))
+
+    _edit(case / "anna.usda", case / "bad.usda", bad_uvs)
+    refused(["modify", "model.usdc", "bad.usda", "--variant", "a:fat_percent=30", "--out", "x.usda"], capfd, case, 2,
+            "bad.usda", needle)

@@ -89,6 +89,26 @@ def unique_rows(a: np.ndarray) -> tuple:
     return s[new], inverse
 
 
+def _read_st(st: UsdGeom.Primvar, n_corners: int, where: str) -> np.ndarray | None:
+    """(n_corners, 2) float32 face-varying UVs, flattened through their indices; None when not authored.
+
+    UsdGeom returns nothing when the indices point outside the values, and plain unpacking would
+    then give a 0-d array; that, a count other than one per face corner, or non-finite values are
+    refused in words."""
+    if not st or not st.HasAuthoredValue():
+        return None
+    with stage_io.quiet_usd():
+        flat = st.ComputeFlattened()
+    uvs = np.array(flat, dtype=np.float32) if flat is not None else np.zeros((0,), np.float32)
+    if uvs.ndim != 2 or uvs.shape[1] != 2 or not np.all(np.isfinite(uvs)):
+        raise UsdFormatError(f"{where}: primvars:st cannot be read as finite 2-D texture coordinates "
+                             f"(indices outside its values, or a corrupt array)")
+    if len(uvs) != n_corners:
+        raise UsdFormatError(f"{where}: primvars:st has {len(uvs)} values for {n_corners} face corners; "
+                             f"expected faceVarying texture coordinates, one per corner")
+    return uvs
+
+
 def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
     """Face-varying ``primvars:st``, indexed when that stores fewer bytes.
 
@@ -394,10 +414,7 @@ def template_from_prim(stage: Usd.Stage, root: Usd.Prim) -> Template:
     to_frame = frame if np.array_equal(gb, np.eye(4)) else gb @ frame
     points = stage_io.transform_points(points, to_frame)
     points, rig = _pose_at_rest(points, ji, jw, rig, f"{where}:{skel_prim.GetPath()}")
-    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
-    uvs = None
-    if st and st.HasAuthoredValue():
-        uvs = np.array(st.ComputeFlattened(), dtype=np.float32)
+    uvs = _read_st(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st"), len(indices), f"{where}:{mesh.GetPath()}")
     info = root.GetCustomDataByKey("usdbody") or {}
     t = Template(points=points, face_vertex_counts=counts, face_vertex_indices=indices, uvs=uvs, rig=rig,
                  joint_indices=ji, joint_weights=jw, geom_bind_transform=np.eye(4), name=root.GetName(),
