@@ -14,8 +14,15 @@ measured stature error. The models are fitted on the bundled 60-body set of that
 --train-count M on M bodies that `usdbody population` regenerates deterministically (female seed 11,
 male seed 12, the sample sets' generator settings).
 
+--seed S draws other people than the test pairs (seed 4242): validation twins on which to choose a
+model without tuning it on the test pairs. --breakdown says where the default model's error lives:
+the RMS per body region, and the error when one component (joint translations, joint scales,
+displacements) takes the true change of PCA coefficients c(b) - c(a) instead of the model's (all
+three: the floor of the PCA, the part of the change outside the kept components).
+
 Run from the repository root:
   python tools/heldback_check.py [N] [--sex female|male|both] [--exact] [--train-count M] [--calibrated]
+                                 [--seed S] [--breakdown]
 """
 
 from __future__ import annotations
@@ -29,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from usdbody.cli import main
-from usdbody.method.evaluation import identity_test
+from usdbody.method.evaluation import identity_test, region_rms, vertex_regions
+from usdbody.method.modifier import ground_contact, hold_ground, measure_params
 from usdbody.makehuman.source import MakeHumanSource
 from usdbody.makehuman.population import body_from_provenance, sample_population
 from usdbody.usdio import skel as skel_io
@@ -45,12 +53,12 @@ CALIBRATED = {"linear, calibrated, weights in [0.1, 10]": ["--method", "linear",
               "linear, calibrated, least-norm (paper)": ["--method", "linear", "--calibrate"]}
 
 
-def pairs(sex: str, n: int):
+def pairs(sex: str, n: int, seed: int = SEED):
     """[(a, b)] the same person at weight 0.1-0.3 and 0.7-0.9, (13380, 3) each."""
     source = MakeHumanSource(SAMPLE / "makehuman")
     template = skel_io.read_template(SAMPLE / "template.usda")
-    people = sample_population(source, n, sex, SEED, skew=0.0, template=template)
-    rng = np.random.default_rng(SEED)
+    people = sample_population(source, n, sex, seed, skew=0.0, template=template)
+    rng = np.random.default_rng(seed)
     out = []
     for prov in people.provenance:
         lo, hi = rng.uniform(0.1, 0.3), rng.uniform(0.7, 0.9)
@@ -75,19 +83,40 @@ def fit_models(sex: str, configs: dict, train_count: int | None, d: Path) -> dic
     return models
 
 
+def breakdown(model, template, ps, sex: str) -> dict:
+    """{row: (n_regions + 1,) mean RMS (mm) per region, then whole body} of the model's one-shot step
+    (modify without --exact) and of the same step with one component's coefficient change replaced by
+    the truth; ``ps`` as from :func:`pairs`."""
+    names, labels = vertex_regions(template)
+    kind = np.array([next(c for c in ("translation", "scale", "displacement") if n.startswith(c))
+                     for n in model.pca_.coefficient_names_])
+    rows = {}
+    for a, b in ps:
+        ca, ra = model.encode(template, a)
+        cb, _ = model.encode(template, b)
+        d = model.delta(ca, measure_params(model, template, a, sex), measure_params(model, template, b, sex))
+        steps = {"model": d, **{f"true {k}s": np.where(kind == k, cb - ca, d) for k in np.unique(kind)},
+                 "true all (PCA floor)": cb - ca}
+        for label, step in steps.items():
+            pts = hold_ground(model.decode(template, ca + step, ra), ground_contact(a)).points
+            rows.setdefault(label, []).append(region_rms(np.sum((pts - b) ** 2, axis=1), labels, len(names)))
+        rows.setdefault("unchanged", []).append(region_rms(np.sum((a - b) ** 2, axis=1), labels, len(names)))
+    return {"regions": names, **{k: 1000 * np.mean(v, axis=0) for k, v in rows.items()}}
+
+
 def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count: int | None = None,
-        calibrated: bool = False) -> dict:
+        calibrated: bool = False, seed: int = SEED, show_breakdown: bool = False) -> dict:
     template = skel_io.read_template(SAMPLE / "template.usda")
     configs = {**CONFIGS, **(CALIBRATED if calibrated else {})}
     results = {}
     for sex in sexes:
         with tempfile.TemporaryDirectory() as d:
             models = fit_models(sex, configs, train_count, Path(d))
-        ps = pairs(sex, n)
+        ps = pairs(sex, n, seed)
         rows = {label: [identity_test(m, template, a, b, sex, exact=exact) for a, b in ps] for label, m in models.items()}
         lin = np.array([r.modifier for r in rows["linear (paper)"]])
         stature = list(models["linear (paper)"].parameter_names).index("stature_cm")
-        print(f"{sex}: {n} held-back pairs (seed {SEED}), weight slider 0.1-0.3 -> 0.7-0.9, trained on "
+        print(f"{sex}: {n} held-back pairs (seed {seed}), weight slider 0.1-0.3 -> 0.7-0.9, trained on "
               f"{train_count or 60} bodies{' (regenerated)' if train_count else ' (bundled set)'}"
               f"{', --exact' if exact else ''}")
         results[sex] = {}
@@ -110,6 +139,14 @@ def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count:
             print(f"    better than unchanged on {out['better_than_unchanged']}/{n}, than linear on "
                   f"{out['better_than_linear']}/{n}; ground offset {out['ground_mm']:+.2f} mm, "
                   f"stature {out['stature_cm']:+.2f} cm from the target")
+        if show_breakdown:
+            bd = breakdown(models["default (fit's choice)"], template, ps, sex)
+            results[sex]["breakdown"] = bd
+            print("  where the default model's error lives (mean RMS mm; one-shot step, ground held):")
+            print("    " + " " * 22 + "".join(f"{r:>8s}" for r in (*bd["regions"], "body")))
+            for label, v in bd.items():
+                if label != "regions":
+                    print(f"    {label:22s}" + "".join(f"{e:8.2f}" for e in v))
     return results
 
 
@@ -120,5 +157,9 @@ if __name__ == "__main__":
     ap.add_argument("--exact", action="store_true")
     ap.add_argument("--train-count", type=int)
     ap.add_argument("--calibrated", action="store_true", help="also the calibrated linear models")
+    ap.add_argument("--seed", type=int, default=SEED,
+                    help=f"people's seed (default {SEED}, the test pairs; another seed gives validation twins)")
+    ap.add_argument("--breakdown", action="store_true", help="the default model's error per region and component")
     a = ap.parse_args()
-    run(a.n, ("female", "male") if a.sex == "both" else (a.sex,), a.exact, a.train_count, a.calibrated)
+    run(a.n, ("female", "male") if a.sex == "both" else (a.sex,), a.exact, a.train_count, a.calibrated, a.seed,
+        a.breakdown)
