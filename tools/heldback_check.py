@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from usdbody.cli import main
+from usdbody.method.anthropometry import MEASUREMENT_FIELDS, SHORT, measure
 from usdbody.method.evaluation import identity_test, region_rms, vertex_regions
 from usdbody.method.modifier import ground_contact, hold_ground, measure_params
 from usdbody.makehuman.source import MakeHumanSource
@@ -86,11 +87,12 @@ def fit_models(sex: str, configs: dict, train_count: int | None, d: Path) -> dic
 def breakdown(model, template, ps, sex: str) -> dict:
     """{row: (n_regions + 1,) mean RMS (mm) per region, then whole body} of the model's one-shot step
     (modify without --exact) and of the same step with one component's coefficient change replaced by
-    the truth; ``ps`` as from :func:`pairs`."""
+    the truth; ``ps`` as from :func:`pairs`. Also "girths": {field: (true, model) mean change} of every
+    measured field from a to b and from a to the model's body."""
     names, labels = vertex_regions(template)
     kind = np.array([next(c for c in ("translation", "scale", "displacement") if n.startswith(c))
                      for n in model.pca_.coefficient_names_])
-    rows = {}
+    rows, stepped = {}, []
     for a, b in ps:
         ca, ra = model.encode(template, a)
         cb, _ = model.encode(template, b)
@@ -100,8 +102,15 @@ def breakdown(model, template, ps, sex: str) -> dict:
         for label, step in steps.items():
             pts = hold_ground(model.decode(template, ca + step, ra), ground_contact(a)).points
             rows.setdefault(label, []).append(region_rms(np.sum((pts - b) ** 2, axis=1), labels, len(names)))
+            if label == "model":
+                stepped.append(pts)
         rows.setdefault("unchanged", []).append(region_rms(np.sum((a - b) ** 2, axis=1), labels, len(names)))
-    return {"regions": names, **{k: 1000 * np.mean(v, axis=0) for k, v in rows.items()}}
+    a, b = (np.array([p[i] for p in ps]) for i in (0, 1))
+    m = [measure(q, template.face_vertex_counts, template.face_vertex_indices, [sex] * len(q), model.landmarks_)
+         for q in (a, b, np.array(stepped))]
+    girths = {f: tuple(float(np.mean(np.subtract(m[i].column(f), m[0].column(f)))) for i in (1, 2))
+              for f in MEASUREMENT_FIELDS}
+    return {"regions": names, **{k: 1000 * np.mean(v, axis=0) for k, v in rows.items()}, "girths": girths}
 
 
 def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count: int | None = None,
@@ -145,8 +154,10 @@ def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count:
             print("  where the default model's error lives (mean RMS mm; one-shot step, ground held):")
             print("    " + " " * 22 + "".join(f"{r:>8s}" for r in (*bd["regions"], "body")))
             for label, v in bd.items():
-                if label != "regions":
+                if label not in ("regions", "girths"):
                     print(f"    {label:22s}" + "".join(f"{e:8.2f}" for e in v))
+            print("  mean measured change, true twin / model's body:")
+            print("    " + ", ".join(f"{SHORT[f]} {t:+.3g} / {mo:+.3g}" for f, (t, mo) in bd["girths"].items()))
     return results
 
 
