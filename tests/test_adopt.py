@@ -348,7 +348,7 @@ def test_demo_runs_on_the_adopted_rig(adopted, tmp_path, capsys):
     """The whole demo on the studio rig (about 30 s): every output has the rig's joints and vertices."""
     out = tmp_path / "demo"
     assert main(["demo", "--template", str(adopted[0]), "--out", str(out)]) == 0
-    shapes = sorted(out.glob("*_shapes.usda"))
+    shapes = sorted(out.glob("*_shapes.usdc"))
     assert len(shapes) == 2 and (out / "examples_female_on_template.usdc").is_file()
     from usdbody.usdio.bodies import load_bodies
 
