@@ -45,3 +45,22 @@ def run_worker(script: str, tree: Path | None, args=()) -> dict:
     out = subprocess.run([sys.executable, script, "--worker", *map(str, args)], check=True, capture_output=True,
                          text=True, env=env, cwd=tempfile.gettempdir()).stdout
     return json.loads(out.strip().splitlines()[-1])
+
+
+_OLD_NAMES = {"usdbody.makehuman.source": "usdbody.makehuman", "usdbody.makehuman.files": "usdbody.makehuman_files",
+              "usdbody.makehuman.population": "usdbody.makehuman_population"}
+
+
+def module(name: str):
+    """usdbody's module ``name`` as laid out today, or where it stood before the packages (the base
+    commit's flat top: usdbody.method.model was usdbody.model), so one worker runs on both trees."""
+    import importlib
+
+    import usdbody
+
+    # Decided by the tree usdbody was imported from: an editable install's finder would otherwise
+    # serve today's subpackages to the base commit's tree.
+    if (Path(usdbody.__file__).parent / "method").is_dir():
+        return importlib.import_module(name)
+    old = _OLD_NAMES.get(name) or name.replace("usdbody.method.", "usdbody.").replace("usdbody.render.", "usdbody.")
+    return importlib.import_module(old)

@@ -22,12 +22,15 @@ ISSUE_BASE_MS = 13.2  # the issue's figure for the base commit, idle machine
 def worker() -> None:
     import numpy as np
 
+    from _anchor import module
     from _common import SAMPLE, best_of
     import usdbody
-    from usdbody.method.bodyvector import rebind
     from usdbody.commands.rig import rig_loaded
-    from usdbody.method.model import BodyShapeModel
-    from usdbody.method.modifier import BodyModifier, measure_params
+
+    rebind = module("usdbody.method.bodyvector").rebind
+    BodyShapeModel = module("usdbody.method.model").BodyShapeModel
+    BodyModifier = module("usdbody.method.modifier").BodyModifier
+    measure_params = module("usdbody.method.modifier").measure_params
     from usdbody.usdio import examples as examples_io
     from usdbody.usdio import skel as skel_io
     from usdbody.usdio.bodies import LoadedBody
