@@ -10,9 +10,10 @@ from .manifest import Job, job_of, provenance, read_rows
 
 
 def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tuple:
-    """(jobs, models): every manifest row as a Job (error set when it cannot run, digest when it
-    can), ``status`` preset to "skipped" for finished outputs under --resume; models maps a model
-    key to (model path, template path) for the broadcast."""
+    """(jobs, models, skipped): every manifest row as a Job (error set when it cannot run, digest
+    when it can); models maps a model key to (model path, template path, read_model's result or
+    None) for the broadcast, so the model is read once; skipped holds the rows whose outputs are
+    finished, under --resume."""
     from ..usdio.model import read_model
 
     out_dir = Path(out_dir)
@@ -34,8 +35,8 @@ def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tupl
                 continue
             if j.template is None:
                 if j.model not in refs:
-                    refs[j.model] = read_model(j.model)[1]
-                template = refs[j.model]
+                    refs[j.model] = read_model(j.model)
+                template = refs[j.model][1]
             else:
                 template = j.template
             j.digest = provenance(j, str(template) if template else None, digests)
@@ -45,7 +46,8 @@ def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tupl
         except Exception as exc:  # noqa: BLE001 - reported as the row's failure
             j.error = str(exc)
             continue
-        models.setdefault((os.path.abspath(j.model), j.template and os.path.abspath(j.template)), (j.model, j.template))
+        models.setdefault((os.path.abspath(j.model), j.template and os.path.abspath(j.template)),
+                          (j.model, j.template, refs.get(j.model)))
     skipped = set()
     if resume:
         from ..usdio.provenance import read_stamp
@@ -62,7 +64,7 @@ def load_shared(models: dict) -> dict:
     """{key: (model, template, template path)} read once on the client, to broadcast."""
     from ..commands.modify import load_model_and_template
 
-    return {k: load_model_and_template(m, t) for k, (m, t) in models.items()}
+    return {k: load_model_and_template(m, t, read) for k, (m, t, read) in models.items()}
 
 
 def _key(job: Job):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import json
 import os
@@ -48,8 +49,10 @@ class _Parser(argparse.ArgumentParser):
         raise RowError(message)
 
 
+@functools.lru_cache(maxsize=None)
 def command_parser(command: str) -> argparse.ArgumentParser:
-    """The option parser of ``usdbody <command>`` (raising RowError instead of exiting)."""
+    """The option parser of ``usdbody <command>`` (raising RowError instead of exiting); built once
+    per process, since parsing leaves a parser unchanged."""
     import importlib
 
     mod = importlib.import_module(f"..commands.{command}", __package__)

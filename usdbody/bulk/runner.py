@@ -47,12 +47,19 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
         n = workers or max(1, min(os.cpu_count() or 1, 8))
         if n < 1:
             raise InputError(f"--workers {n}: must be at least 1")
-        cluster = distributed.LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=processes,
-            **({"host": "127.0.0.1"} if processes else {}),  # threads talk inproc, no sockets
-            dashboard_address="127.0.0.1:0" if dashboard else None,
-            # the workers inherit the CLI's one-thread BLAS
-            env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"} if processes else None)
+        import dask
+
+        # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ for the workers it spawns; any explicit malloc
+        # tunable turns off glibc's adaptive mmap threshold, so every large numpy temporary becomes
+        # an mmap and fresh page faults, and a modify job ran 1.2-1.4x slower on a worker than in
+        # this process. None unsets it (distributed.nanny._get_env_variables).
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None, "distributed.worker.profile.enabled": False}):
+            cluster = distributed.LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=processes,
+                **({"host": "127.0.0.1"} if processes else {}),  # threads talk inproc, no sockets
+                dashboard_address="127.0.0.1:0" if dashboard else None,
+                # the workers inherit the CLI's one-thread BLAS
+                env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"} if processes else None)
         client = distributed.Client(cluster)
     try:
         link = None

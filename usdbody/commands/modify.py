@@ -59,8 +59,9 @@ def add_arguments(p):
     add_json_argument(p)
 
 
-def load_model_and_template(model_path, template_path=None):
-    """(model, template, template path) with the template checked against the model's checksum."""
+def load_model_and_template(model_path, template_path=None, read=None):
+    """(model, template, template path) with the template checked against the model's checksum;
+    ``read``: read_model(model_path)'s result when the caller has it already."""
     from ..errors import InputError
     from ..types import template_checksum
     from ..usdio import skel as skel_io
@@ -70,7 +71,7 @@ def load_model_and_template(model_path, template_path=None):
     hit = lookup(model_path, template_path)  # a batch job's model, sent to its worker once
     if hit is not None:
         return hit
-    model, ref, checksum = read_model(model_path)
+    model, ref, checksum = read if read is not None else read_model(model_path)
     path = template_path or ref
     if path is None or not __import__("os").path.exists(path):
         raise InputError(f"{model_path}: its template {path} is missing; pass --template")

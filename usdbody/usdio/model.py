@@ -205,9 +205,21 @@ def find_model_prim(stage: Usd.Stage):
 def read_model(path) -> tuple:
     """-> (BodyShapeModel, template path (resolved, may not exist), template checksum)."""
     require_schema()
-    # The Preview prim references the template, which may have moved (--template then names it).
-    stage = stage_io.open_stage(path, allow_composition_errors=True)
-    prim = find_model_prim(stage)
+    # The Preview prim references the template, which may have moved (--template then names it);
+    # populating only the model prim keeps that reference, and the template's 7 MB of text, from
+    # being composed at all (64 ms -> 0.3 ms). Older files, with the model at the defaultPrim, and
+    # files that do not compose in that shape are opened whole.
+    top = stage_io.default_prim_name(path)
+    stage = prim = None
+    if top and Sdf.Path.IsValidIdentifier(top):
+        masked = f"/{top}/{MODEL}"
+        stage = stage_io.open_stage(path, allow_composition_errors=True, mask=[masked])
+        prim = find_model_prim(stage)
+        if prim is None or str(prim.GetPath()) != masked:
+            stage = prim = None
+    if stage is None:
+        stage = stage_io.open_stage(path, allow_composition_errors=True)
+        prim = find_model_prim(stage)
     if prim is None:
         stage_io.check_composition(stage, path)  # a broken arc, not a wrong file, is then the cause
         raise UsdFormatError(f"{path}: no BodyShapeModel at the defaultPrim or under it "

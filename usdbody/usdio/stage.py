@@ -199,12 +199,13 @@ def composition_errors(stage: Usd.Stage) -> list:
     return [_usd_line(str(e)) for e in stage.GetCompositionErrors()]
 
 
-def open_stage(path, allow_composition_errors: bool = False) -> Usd.Stage:
+def open_stage(path, allow_composition_errors: bool = False, mask=None) -> Usd.Stage:
     """Open a USD file; UsdFormatError naming the file when it is missing, unreadable or does not compose.
 
     USD's own diagnostics are kept off stderr; a composition error (a missing or cyclic sublayer,
     reference or payload) is reported in one line, unless ``allow_composition_errors`` (for files
-    whose arcs are optional, like a model's preview of its template).
+    whose arcs are optional, like a model's preview of its template). ``mask``: prim paths to
+    populate (with their ancestors and descendants), so that arcs elsewhere are not composed.
     """
     path = Path(path)
     if not path.is_file():
@@ -215,7 +216,10 @@ def open_stage(path, allow_composition_errors: bool = False) -> Usd.Stage:
     stage = None
     try:
         with quiet_usd() as said:
-            stage = Usd.Stage.Open(str(path))
+            if mask is None:
+                stage = Usd.Stage.Open(str(path))
+            else:
+                stage = Usd.Stage.OpenMasked(str(path), Usd.StagePopulationMask([Sdf.Path(m) for m in mask]))
     except Exception as exc:  # pxr raises Tf.ErrorException with multi-line text
         raise UsdFormatError(f"{path}: not a readable USD file ({_usd_reason(exc, said())})") from None
     if stage is None:
@@ -223,6 +227,17 @@ def open_stage(path, allow_composition_errors: bool = False) -> Usd.Stage:
     if not allow_composition_errors:
         check_composition(stage, path)
     return stage
+
+
+def default_prim_name(path) -> str:
+    """The root layer's defaultPrim ("" when unset), read without composing the stage; the file
+    must already have passed open_stage's checks or be about to."""
+    with quiet_usd():
+        try:
+            layer = Sdf.Layer.FindOrOpen(str(path))
+        except Exception:  # noqa: BLE001 - open_stage reports why in words
+            return ""
+    return layer.defaultPrim if layer is not None else ""
 
 
 def check_composition(stage: Usd.Stage, path) -> None:
