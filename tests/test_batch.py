@@ -154,3 +154,30 @@ def test_bad_manifest_is_a_usage_error(tmp_path, capsys):
     bad = tmp_path / "jobs.json"
     bad.write_text('{"command": "modify"}')
     assert_cli_fails(["batch", str(bad), "--out", str(tmp_path / "o")], tmp_path / "o", capsys, "list of objects")
+
+
+def test_local_workers_run_without_dasks_slow_defaults(monkeypatch):
+    """The worker processes that dask_client starts have neither Dask's MALLOC_TRIM_THRESHOLD_ nor
+    its statistical profiler; a cluster whose workers have them (as a farm with Dask's defaults) is
+    told so on stderr when usdbody connects to it with --scheduler."""
+    import dask
+    import distributed
+
+    from usdbody.bulk.runner import dask_client, slow_settings
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    said = []
+    with dask_client(workers=1, dashboard=False, say=said.append) as c:
+        assert list(c.run(slow_settings).values()) == [[]]
+        assert list(c.run(os.getpid).values())[0] != os.getpid()  # a process of its own, spawned
+    with dask.config.set({"distributed.worker.profile.enabled": True}):
+        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
+                                           dashboard_address=None)
+        try:
+            with dask_client(scheduler=cluster.scheduler_address, say=said.append) as c:
+                found = list(c.run(slow_settings).values())[0]
+        finally:
+            cluster.close()
+            os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)  # Dask's nanny sets it in this process too
+    assert "MALLOC_TRIM_THRESHOLD_=65536" in found and "distributed.worker.profile.enabled" in found
+    assert "MALLOC_TRIM_THRESHOLD_=65536" in said[-1] and "slow each job" in said[-1], said

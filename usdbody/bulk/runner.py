@@ -68,11 +68,32 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
         say(f"dask: {len(client.scheduler_info().get('workers', {}))} workers at "
             f"{client.scheduler.address}" + (f"; dashboard {link}" if link else "")
             + (" (needs bokeh: pip install bokeh)" if link and not _has("bokeh") and not scheduler else ""))
+        if scheduler:
+            slow = set()
+            with contextlib.suppress(Exception):  # a worker that cannot answer is not a reason to stop
+                for found in client.run(slow_settings).values():
+                    slow.update(found)
+            if slow:
+                say(f"dask: the workers have {' and '.join(sorted(slow))}, which slow each job "
+                    f"(README, \"Many jobs, crowds and large samples\")")
         yield client
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def slow_settings() -> list:
+    """Worker side: which of Dask's defaults that slow a job this process has (dask_client's
+    LocalCluster turns them off; a farm's workers may not)."""
+    import dask
+
+    found = []
+    if os.environ.get("MALLOC_TRIM_THRESHOLD_"):
+        found.append(f"MALLOC_TRIM_THRESHOLD_={os.environ['MALLOC_TRIM_THRESHOLD_']}")
+    if dask.config.get("distributed.worker.profile.enabled", False):
+        found.append("distributed.worker.profile.enabled")
+    return found
 
 
 def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc: str = "jobs") -> list:
