@@ -112,12 +112,14 @@ def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc:
     results = [None] * len(jobs)
     enabled = sys.stderr.isatty() if progress is None else progress
     with tqdm(total=len(jobs), desc=desc, file=sys.stderr, disable=not enabled, leave=False) as bar:
-        for f in distributed.as_completed(futures):
+        # with_results: each result arrives with its completion, not through a round trip of its own
+        done = distributed.as_completed(futures, with_results=True, raise_errors=False)
+        for f, result in done:
             i = index[f.key]
-            try:
-                results[i] = f.result()
-            except Exception as exc:  # noqa: BLE001 - a worker lost mid-job; report it as the job's failure
-                results[i] = {"status": "failed", "seconds": None, "message": f"worker error: {exc}"}
+            if f.status != "finished":  # a worker lost mid-job, or cancelled (jobs never raise)
+                why = f.exception() if f.status == "error" else f.status
+                result = {"status": "failed", "seconds": None, "message": f"worker error: {why}"}
+            results[i] = result
             bar.update(1)
     return results
 
