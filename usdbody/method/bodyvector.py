@@ -38,6 +38,7 @@ skeleton-space vector (the same as mesh space for an identity geomBindTransform)
 
 from __future__ import annotations
 
+import functools
 import weakref
 
 import numpy as np
@@ -224,13 +225,10 @@ class _Model:
         self.a = scipy.sparse.hstack([self.a_t, self.a_s], format="csr")
         self.a_t_T = self.a_t.T.tocsr()
         self.a_s_T = self.a_s.T.tocsr()
-        self.a_T = self.a.T.tocsr()
 
         # Normal matrices (dense: 3m or 6m unknowns, a few hundred at most).
         ss = (self.a_s_T @ self.a_s).toarray()
         self.chol_s = scipy.linalg.cho_factor(ss + self.ridge * np.eye(3 * m))
-        full = (self.a_T @ self.a).toarray()
-        self.chol_full = scipy.linalg.cho_factor(full + self.ridge * np.eye(6 * m))
 
         # The regressor as a sparse (m, n) matrix: a batch costs one sparse product
         # instead of a (b, m, K, 3) gather.
@@ -250,6 +248,18 @@ class _Model:
 
         self.supported = weighted_joints(template)
         self.donor = _donors(rig.parents, self.supported)
+
+    @functools.cached_property
+    def a_T(self):
+        """(6m, 3n) csr, A's transpose; built on first use, like chol_full: a template with a joint
+        regressor fits the scales alone, and every modify process would pay ~35 ms for them."""
+        return self.a.T.tocsr()
+
+    @functools.cached_property
+    def chol_full(self):
+        """Cholesky factor of A^T A + ridge I (6m unknowns), for the fit without a regressor."""
+        full = (self.a_T @ self.a).toarray()
+        return scipy.linalg.cho_factor(full + self.ridge * np.eye(6 * self.m))
 
     def skin(self, translations: np.ndarray, scales: np.ndarray) -> np.ndarray:
         """translations, scales : (b, m, 3) -> skeleton-space points (b, n, 3)."""
