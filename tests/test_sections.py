@@ -17,7 +17,6 @@ from usdbody.method.sections import (
     chain_labels,
     heights,
     polygon_hulls,
-    qhull_hulls,
     region_mesh,
     section_points,
     Band,
@@ -52,8 +51,6 @@ def test_numpy_hulls_agree_with_qhull():
                     for a, b in zip(sp.bounds[:-1], sp.bounds[1:])])
     assert np.allclose(per, ref[:, 0], rtol=1e-12, atol=0)
     assert np.allclose(area, ref[:, 1], rtol=1e-11, atol=0)
-    q_per, q_area = qhull_hulls(sp, np.arange(400))
-    assert np.array_equal(q_per, ref[:, 0]) and np.array_equal(q_area, ref[:, 1])
 
 
 def test_chain_labels_are_scipys_connected_components():
@@ -138,3 +135,27 @@ def test_some_fields_measure_as_all_do(women):
     with pytest.raises(Exception, match="unknown"):
         measure(bodies.points[:1], c, f, "female", fields=("shoe_size",))
     assert set(MEASUREMENT_FIELDS) >= {"fat_percent"}
+
+
+def test_numpy_hulls_are_qhulls_on_body_sections(women):
+    """Every girth search of 8 sample women: the hull that measuring reports (numpy) is qhull's
+    to 1e-12 relative, section by section (448 sections)."""
+    from usdbody.method.anthropometry import _girth_planes
+
+    template, bodies = women
+    lm = load_landmarks()
+    pts = bodies.points[:8]
+    checked = 0
+    for name, g in lm.girths.items():
+        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
+        normals, levels, seeds = _girth_planes(pts, g)
+        sp = section_points(pts, mesh, normals, levels, seeds)
+        per, area = polygon_hulls(sp)
+        for k, (a, b) in enumerate(zip(sp.bounds[:-1], sp.bounds[1:])):
+            if b - a < 3:
+                continue
+            hull = ConvexHull(sp.uv[a:b])
+            assert abs(per[k] - hull.area) <= 1e-12 * hull.area, (name, k)
+            assert abs(area[k] - hull.volume) <= 1e-11 * hull.volume, (name, k)
+            checked += 1
+    assert checked > 400

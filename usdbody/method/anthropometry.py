@@ -10,7 +10,7 @@ from ..errors import InputError, ParameterError, TopologyError
 from ..types import SEXES
 from .landmarks import GIRTH_NAMES, GirthLandmark, load_landmarks
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
-from .sections import band_for, heights, polygon_hulls, qhull_hulls, section_points
+from .sections import band_for, heights, polygon_hulls, section_points
 
 MEASUREMENT_FIELDS = (
     "stature_cm",
@@ -48,14 +48,14 @@ class _Sections:
 
 
 def _cut(points, mesh, normals, levels, seeds, select_all=False) -> _Sections:
-    """Convex hulls (qhull's) of plane sections of many bodies at many levels.
+    """Convex hulls of plane sections of many bodies at many levels.
 
     points : (B, n_vertices, 3); normals : (B, 3) unit; levels : (B, K) plane offsets along the normal;
     seeds : (B, K, 3) a point in each plane, inside (or nearest to) the loop the tape goes around.
     With select_all the hull spans every loop of the section instead.
     """
     sp = section_points(points, mesh, normals, levels, seeds, select_all)
-    perimeter, area = qhull_hulls(sp, np.arange(sp.open.size))
+    perimeter, area = polygon_hulls(sp)
     shape = levels.shape
     return _Sections(perimeter.reshape(shape), area.reshape(shape), sp.n_points.reshape(shape),
                      sp.open.reshape(shape))
@@ -302,14 +302,7 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
     band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
                     levels.max(axis=1, keepdims=True))
     sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
-    # numpy's hulls rank the levels; qhull gives the figures that decide (those near the area
-    # limit, the picked level and any level within rounding of it), so the results are qhull's.
     perimeter, area = polygon_hulls(sp)
-    exact = np.zeros(perimeter.size, bool)
-    near = np.flatnonzero(area < 2 * _MIN_SECTION_AREA)
-    if near.size:
-        perimeter[near], area[near] = qhull_hulls(sp, near)
-        exact[near] = True
     n_b, n_all = levels.shape
     offset = 0
     for j in live:
@@ -332,18 +325,6 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
         usable = ~is_open | ~np.any(~is_open, axis=1, keepdims=True)
         sign = 1.0 if lm.pick == "min" else -1.0
         score = np.where(usable, sign * perimeter[gid], np.inf)
-        best = score.min(axis=1, keepdims=True)
-        contenders = usable & ((score - best) <= 1e-9 * np.abs(best))
-        refine = gid[contenders & ~exact[gid]]
-        if refine.size:
-            approx = perimeter[refine]
-            perimeter[refine] = qhull_hulls(sp, refine)[0]
-            exact[refine] = True
-            if np.any(np.abs(perimeter[refine] - approx) > 1e-10 * np.abs(approx)):
-                # The numpy hull disagrees with qhull (never seen): rank every level by qhull's figure.
-                perimeter[gid.reshape(-1)] = qhull_hulls(sp, gid.reshape(-1))[0]
-                contenders = usable
-            score = np.where(contenders, sign * perimeter[gid], np.inf)
         outcomes[j] = sign * score.min(axis=1)
     return outcomes
 

@@ -1,9 +1,9 @@
 """Plane sections of a mesh region: edge tables, cutting many bodies at many levels, the tape's loop, hulls.
 
 The measuring code (:mod:`usdbody.method.anthropometry`) calls :func:`section_points` for the points of
-every section and then takes convex hulls: :func:`polygon_hulls` (numpy, every section at once) to
-rank the levels of a search, and :func:`qhull_hulls` (scipy's qhull, one section at a time) for the
-figures it reports, so those stay qhull's to the last bit.
+every section and then takes their convex hulls with :func:`polygon_hulls` (numpy, every section at
+once; qhull's to about 1e-15 relative, which tests/test_sections.py checks). Measuring needs no scipy:
+its import cost more than the measuring in a `modify` process.
 """
 
 from __future__ import annotations
@@ -303,28 +303,6 @@ def _scipy_labels(s0, s1, n_nodes):
 
     graph = coo_matrix((np.ones(s0.size, np.int8), (s0, s1)), shape=(n_nodes, n_nodes))
     return connected_components(graph, directed=False)
-
-
-def qhull_hulls(sp: SectionPoints, groups) -> tuple:
-    """qhull's (perimeter, area) of the listed groups' convex hulls, each (len(groups),) float64.
-
-    Fewer than 3 points, or collinear or coincident ones, give (0, 0).
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    groups = np.asarray(groups, np.int64)
-    perimeter = np.zeros(groups.size)
-    area = np.zeros(groups.size)
-    for i, g in enumerate(groups):
-        lo, hi = sp.bounds[g], sp.bounds[g + 1]
-        if hi - lo < 3:
-            continue
-        try:
-            hull = ConvexHull(sp.uv[lo:hi])
-        except QhullError:
-            continue  # collinear or coincident points: a section of zero area
-        perimeter[i], area[i] = hull.area, hull.volume  # in 2-D qhull's "area" is the perimeter
-    return perimeter, area
 
 
 def polygon_hulls(sp: SectionPoints) -> tuple:
