@@ -3,12 +3,14 @@ against the same jobs one after another in this process (same library path, mode
 
 Target: at least 1.7x faster on a running cluster (workers up and warm, as a farm reached with
 --scheduler is). The cold figure, which adds the cluster's start-up and the workers' first imports,
-is printed beside it.
+is printed beside it, and so is the machine's own ceiling: the same jobs split between two plain
+worker processes (multiprocessing, no Dask), warm, so a shortfall can be told from the machine's.
 
 Run: python benchmarks/bench_batch.py [--jobs 40] [--workers 2] [--repeat 1]
 """
 
 import argparse
+import multiprocessing
 import tempfile
 import time
 from pathlib import Path
@@ -34,11 +36,34 @@ def sequential(manifest, out):
     key = next(iter(shared))
     for j in jobs:
         assert j.error is None, j.error
-        r = run_job({"row": j.row, "command": j.command, "name": j.name, "output": j.output, "argv": j.argv,
-                     "model": j.model, "template": j.template, "digest": j.digest, "out_dir": str(out)},
-                    shared[key])
+        r = run_job(_payload(j, out), shared[key])
         assert r["status"] == "ok", r
-    return time.perf_counter() - t0, jobs
+    return time.perf_counter() - t0, jobs, shared[key]
+
+
+def _payload(j, out):
+    return {"row": j.row, "command": j.command, "name": j.name, "output": j.output, "argv": j.argv,
+            "model": j.model, "template": j.template, "digest": j.digest, "out_dir": str(out)}
+
+
+def _plain_share(args):
+    """One plain process's share of the jobs: seconds for them all."""
+    payloads, shared = args
+    t0 = time.perf_counter()
+    for p in payloads:
+        assert run_job(p, shared)["status"] == "ok"
+    return time.perf_counter() - t0
+
+
+def plain_processes(jobs, shared, out, n):
+    """Seconds for ``n`` warm plain processes to run the jobs, split evenly (the machine's ceiling)."""
+    out.mkdir()
+    (out / "warm").mkdir()
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        pool.map(_plain_share, [([_payload(jobs[0], out / "warm")], shared)] * n)  # imports, caches
+        t0 = time.perf_counter()
+        pool.map(_plain_share, [([_payload(j, out) for j in jobs[k::n]], shared) for k in range(n)])
+        return time.perf_counter() - t0
 
 
 def batch(manifest, out, client):
@@ -64,8 +89,9 @@ if __name__ == "__main__":
 
         seq = []
         for k in range(a.repeat):
-            s, jobs = sequential(manifest, d / f"seq{k}")
+            s, jobs, shared = sequential(manifest, d / f"seq{k}")
             seq.append(s)
+        ceiling = min(plain_processes(jobs, shared, d / f"plain{k}", a.workers) for k in range(a.repeat))
         t0 = time.perf_counter()
         with dask_client(workers=a.workers, dashboard=False) as c:
             started = time.perf_counter() - t0
@@ -80,3 +106,5 @@ if __name__ == "__main__":
         print(f"speed-up on a running cluster {speedup:.2f}x (target >= 1.7x)"
               f"{'  OK' if speedup >= 1.7 else '  BELOW target'}; cold {s / cold:.2f}x; "
               f"outputs byte-identical: {same}")
+        print(f"the machine's ceiling, {a.workers} plain processes without Dask: {ceiling:.2f} s, "
+              f"{s / ceiling:.2f}x")
