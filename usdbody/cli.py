@@ -138,6 +138,9 @@ def _silence_stdout():
         pass
 
 
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(command_module(str(argv[0])) if argv else None)
@@ -150,11 +153,16 @@ def main(argv=None) -> int:
         return 2
     old = warnings.showwarning
     warnings.showwarning = _show_warning
-    # Load every BLAS the commands use (numpy's and scipy's own; scipy.sparse.linalg shares
-    # scipy.linalg's) so the limit below reaches them all.
+    # One BLAS thread, so results do not depend on the machine's core count. threadpoolctl
+    # limits the libraries loaded now (numpy's); scipy's own OpenBLAS, which only the commands
+    # that need it load, reads OPENBLAS_NUM_THREADS when it loads. (Loading scipy.linalg here
+    # instead cost every command 0.16-0.24 s: scipy's array-API layer imports numpy.f2py,
+    # numpy.testing and numpy.ma.)
     import numpy  # noqa: F401
-    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
+
+    saved_env = {k: os.environ.get(k) for k in _BLAS_THREADS}
+    os.environ.update({k: "1" for k in _BLAS_THREADS})
 
     import signal
     import threading
@@ -194,6 +202,11 @@ def main(argv=None) -> int:
         return 143
     finally:
         warnings.showwarning = old
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
         if on_main:
             signal.signal(signal.SIGTERM, old_term)
 

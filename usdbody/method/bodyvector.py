@@ -10,8 +10,8 @@ with ``p_v`` the template's rest points, ``c_j`` the bind joint centres, ``R_j``
 bind rotation (columns = the joint's axes, i.e. the rows 0..2 of the USD bind matrix)
 and ``w_vj`` the linear-blend skin weights. It is linear in ``(T, s)``:
 ``p' = b0 + A [T; s]`` with ``b0_v = sum_j w_vj c_j`` and a fixed sparse design matrix
-``A`` (3n x 6m), so fitting J to a body is linear algebra; ``A`` and the Cholesky
-factors of its normal matrices are cached per template. The displacement component
+``A`` (3n x 6m), so fitting J to a body is linear algebra; ``A``'s products and its normal
+matrices (:mod:`usdbody.method.skeletonmodel`) are cached per template. The displacement component
 ``D = q - p'(J)`` makes :func:`reconstruct` exact.
 
 Where the joints go. With a joint regressor on the template (see
@@ -38,15 +38,13 @@ skeleton-space vector (the same as mesh space for an identity geomBindTransform)
 
 from __future__ import annotations
 
-import functools
 import weakref
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse
 
 from ..errors import InputError, TopologyError, UsdFormatError
 from .jointregressor import attach_regressor  # noqa: F401  (re-exported: the importer uses it)
+from .skeletonmodel import LinearSkeletonModel
 from .skinning import local_from_world, weighted_joints
 from ..types import BodyVectors, Rig, Template
 
@@ -182,57 +180,15 @@ def _donors(parents: np.ndarray, supported: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- the linear model
 
 
-class _Model:
-    """Per-template precomputation of the linear skeleton model.
-
-    b0 : (3n,) float64, ``b0[3v+c] = sum_i w_vi c_{j_vi, c}``
-    a_t : (3n, 3m) csr ; a_s : (3n, 3m) csr ; a : (3n, 6m) csr = [a_t | a_s]
-    columns: ``T_{j,c}`` at ``3j + c`` of a_t, ``s_{j,k}`` at ``3j + k`` of a_s.
-    """
+class _Model(LinearSkeletonModel):
+    """A template's :class:`LinearSkeletonModel` (skeleton space, dense regressor), with the
+    joints the skin cannot see and their donors (module docstring)."""
 
     def __init__(self, template: Template, ridge: float):
         _check_template(template)
         rig = template.rig
         n, m = template.n_vertices, template.n_joints
-        self.n, self.m, self.ridge = n, m, float(ridge)
-        self.centres = rig.bind_positions.copy()  # (m, 3)
-        self.axes = bind_axes(rig)  # (m, 3, 3)
-        self.rest = _to_skel(template, template.points)  # (n, 3)
-        idx = template.joint_indices.astype(np.int64)  # (n, K)
-        w = template.joint_weights  # (n, K)
-        k_inf = idx.shape[1]
-
-        self.b0 = np.einsum("vi,vic->vc", w, self.centres[idx]).ravel()
-        # u[v,i,k] = axis_k(j_vi) . (p_v - c_j): vertex coordinates in the joint's frame.
-        rel = self.rest[:, None, :] - self.centres[idx]  # (n, K, 3)
-        u = np.einsum("vikc,vic->vik", self.axes[idx], rel)
-        v_ids = np.arange(n)
-
-        # T block: d p'_{v,c} / d T_{j,c} = w_vj.
-        rows_t = (3 * v_ids[:, None, None] + np.arange(3)[None, None, :]).repeat(k_inf, 1)  # (n,K,3)
-        cols_t = 3 * idx[:, :, None] + np.arange(3)[None, None, :]
-        vals_t = np.broadcast_to(w[:, :, None], rows_t.shape)
-        self.a_t = scipy.sparse.csr_matrix(
-            (vals_t.ravel(), (rows_t.ravel(), cols_t.ravel())), shape=(3 * n, 3 * m)
-        )
-        # s block: d p'_{v,c} / d s_{j,k} = w_vj * u_vjk * axis_k(j)_c.
-        rows_s = np.broadcast_to(3 * v_ids[:, None, None, None] + np.arange(3)[None, None, None, :], (n, k_inf, 3, 3))
-        cols_s = np.broadcast_to(3 * idx[:, :, None, None] + np.arange(3)[None, None, :, None], (n, k_inf, 3, 3))
-        vals_s = w[:, :, None, None] * u[:, :, :, None] * self.axes[idx]  # (n, K, k, c)
-        self.a_s = scipy.sparse.csr_matrix(
-            (vals_s.ravel(), (rows_s.ravel(), cols_s.ravel())), shape=(3 * n, 3 * m)
-        )
-        self.a = scipy.sparse.hstack([self.a_t, self.a_s], format="csr")
-        self.a_t_T = self.a_t.T.tocsr()
-        self.a_s_T = self.a_s.T.tocsr()
-
-        # Normal matrices (dense: 3m or 6m unknowns, a few hundred at most).
-        ss = (self.a_s_T @ self.a_s).toarray()
-        self.chol_s = scipy.linalg.cho_factor(ss + self.ridge * np.eye(3 * m))
-
-        # The regressor as a sparse (m, n) matrix: a batch costs one sparse product
-        # instead of a (b, m, K, 3) gather.
-        self.regressor = None
+        regressor = None
         reg = template.joint_regressor
         if reg is not None:
             if reg.indices.shape[0] != m or (reg.indices.size and (reg.indices.min() < 0 or reg.indices.max() >= n)):
@@ -241,32 +197,14 @@ class _Model:
                     f" (vertices {reg.indices.min(initial=0)}..{reg.indices.max(initial=0)}) for {m} joints"
                     f" and {n} vertices"
                 )
+            # Dense (m, n): a batch of bodies costs one matrix product.
+            regressor = np.zeros((m, n))
             rows = np.repeat(np.arange(m), reg.indices.shape[1])
-            self.regressor = scipy.sparse.csr_matrix(
-                (reg.weights.ravel(), (rows, reg.indices.ravel().astype(np.int64))), shape=(m, n)
-            )
-
+            np.add.at(regressor, (rows, reg.indices.ravel().astype(np.int64)), reg.weights.ravel())
+        super().__init__(rig.bind_positions.copy(), bind_axes(rig), _to_skel(template, template.points),
+                         template.joint_indices, template.joint_weights, ridge, regressor)
         self.supported = weighted_joints(template)
         self.donor = _donors(rig.parents, self.supported)
-
-    @functools.cached_property
-    def a_T(self):
-        """(6m, 3n) csr, A's transpose; built on first use, like chol_full: a template with a joint
-        regressor fits the scales alone, and every modify process would pay ~35 ms for them."""
-        return self.a.T.tocsr()
-
-    @functools.cached_property
-    def chol_full(self):
-        """Cholesky factor of A^T A + ridge I (6m unknowns), for the fit without a regressor."""
-        full = (self.a_T @ self.a).toarray()
-        return scipy.linalg.cho_factor(full + self.ridge * np.eye(6 * self.m))
-
-    def skin(self, translations: np.ndarray, scales: np.ndarray) -> np.ndarray:
-        """translations, scales : (b, m, 3) -> skeleton-space points (b, n, 3)."""
-        b = translations.shape[0]
-        x = np.concatenate([translations.reshape(b, -1), scales.reshape(b, -1)], axis=1)  # (b, 6m)
-        flat = (self.a @ x.T).T + self.b0  # (b, 3n)
-        return flat.reshape(b, self.n, 3)
 
 
 _CACHE: "weakref.WeakKeyDictionary[Template, dict]" = weakref.WeakKeyDictionary()
@@ -314,26 +252,22 @@ def decompose(template: Template, points, ridge: float = DEFAULT_RIDGE) -> BodyV
     single = q.ndim == 2
     qs = _to_skel(template, q.reshape(-1, model.n, 3))  # (b, n, 3)
     b, m = qs.shape[0], model.m
-    reg = model.regressor
-    if reg is not None:
-        # joints[b] = R @ qs[b]: stack the bodies as columns, (n, b*3) -> (m, b*3).
-        stacked = qs.transpose(1, 0, 2).reshape(model.n, 3 * b)
-        joints = (reg @ stacked).reshape(m, b, 3).transpose(1, 0, 2)
-        t = joints - model.centres  # (b, m, 3)
+    if model.regressor is not None:
+        t = model.joints(qs) - model.centres  # (b, m, 3)
         s = _fit_scales(model, qs, t)
     else:
         # Fit relative to the mean offset so that the ridge on T does not break translation
         # equivariance: with rows of w summing to 1, skin(T + delta, s) = skin(T, s) + delta.
         delta = (qs - model.rest).mean(axis=1)  # (b, 3)
-        r = (qs - delta[:, None, :]).reshape(b, -1) - model.b0  # (b, 3n)
-        rhs = model.a_T @ r.T  # (6m, b)
-        rhs[3 * m :] += model.ridge
-        x = scipy.linalg.cho_solve(model.chol_full, rhs).T  # (b, 6m)
+        r = qs - delta[:, None, :] - model.b0  # (b, n, 3)
+        rhs = np.concatenate([model.at_r(r).reshape(b, -1), model.as_r(r).reshape(b, -1)], axis=1)  # (b, 6m)
+        rhs[:, 3 * m :] += model.ridge
+        x = np.linalg.solve(model.normal_full, rhs.T).T  # (b, 6m)
         t = x[:, : 3 * m].reshape(b, m, 3) + delta[:, None, :]
         s = x[:, 3 * m :].reshape(b, m, 3)
     # Unweighted joints: the fit cannot see them; copy the donor's values.
     s = s[:, model.donor]
-    if reg is None:
+    if model.regressor is None:
         t = t[:, model.donor]
     d = qs - model.skin(t, s)
     if single:
@@ -345,13 +279,13 @@ def _fit_scales(model: _Model, qs: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Least-squares scales with translations fixed.
 
     qs : (b, n, 3) skeleton-space bodies ; t : (b, m, 3). Returns s : (b, m, 3).
-    Minimises ``|A_s s - (q - b0 - A_T T)|^2 + ridge |s - 1|^2`` (normal equations, cached
-    Cholesky factor of ``A_s^T A_s + ridge I``).
+    Minimises ``|A_s s - (q - b0 - A_T T)|^2 + ridge |s - 1|^2`` (normal equations with the
+    cached ``A_s^T A_s + ridge I``).
     """
     b, m = qs.shape[0], model.m
-    r = qs.reshape(b, -1) - model.b0 - (model.a_t @ t.reshape(b, -1).T).T  # (b, 3n)
-    rhs = (model.a_s_T @ r.T) + model.ridge  # (3m, b); ridge * 1 pulls toward s = 1
-    return scipy.linalg.cho_solve(model.chol_s, rhs).T.reshape(b, m, 3)
+    r = qs - model.b0 - model.skin_t(t)  # (b, n, 3)
+    rhs = model.as_r(r).reshape(b, -1) + model.ridge  # (b, 3m); ridge * 1 pulls toward s = 1
+    return np.linalg.solve(model.normal_s, rhs.T).T.reshape(b, m, 3)
 
 
 def fit_scales(template: Template, points, translations, ridge: float = DEFAULT_RIDGE) -> np.ndarray:

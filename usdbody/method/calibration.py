@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import CalibrationError, ComputationError, ParameterError
 
@@ -284,6 +283,7 @@ def _tolerance(n: int) -> float:
 
 def _least_norm(a: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Weights w = 1 + Aᵀ(AAᵀ)⁻¹(t − A1) closest to 1 with A w = t; a : (m, n), t : (m,) -> (n,)."""
+    import scipy.linalg  # on first use: calibrating needs it, modify does not
     n = a.shape[1]
     rhs = t - a.sum(axis=1)
     try:
@@ -344,6 +344,7 @@ def _dual_newton(a: np.ndarray, t: np.ndarray, bounds: tuple, w0: np.ndarray) ->
     free weights is right, one Newton step solves the equations exactly.
     a : (m, n), t : (m,), w0 : (n,) approximate solution -> (n,).
     """
+    import scipy.linalg  # on first use: calibrating needs it, modify does not
     lo, hi = bounds
     tol = _tolerance(a.shape[1])
     free = (w0 > lo + 1e-9) & (w0 < hi - 1e-9)

@@ -32,7 +32,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import InputError, SkeletonMismatchError, SourceError, TopologyError
 from ..types import BodySet, JointRegressor, Template
@@ -84,6 +83,7 @@ def _check_bodies(template: Template, bodies: BodySet) -> None:
 
 def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
     """Solve (gram + lam I) x = rhs: Cholesky when lam > 0, minimum-norm least squares otherwise."""
+    import scipy.linalg  # on first use: fitting needs it, modify does not
     if lam > 0:
         return scipy.linalg.cho_solve(scipy.linalg.cho_factor(gram + lam * np.eye(len(gram))), rhs)
     return np.linalg.lstsq(gram, rhs, rcond=None)[0]

@@ -26,7 +26,6 @@ from __future__ import annotations
 from typing import Mapping, NamedTuple
 
 import numpy as np
-import scipy.linalg
 
 from ..errors import ParameterError, SkeletonMismatchError, TopologyError
 from ..types import BodyVectors
@@ -164,6 +163,7 @@ def _principal_axes(scaled: np.ndarray) -> tuple:
     a component's variance is ε·(s₁/s)²; a Cholesky QR pass makes the axes
     orthonormal to round-off.
     """
+    import scipy.linalg  # on first use: fitting needs it, modify does not
     n, f = scaled.shape
     if f <= n:
         _, singular, axes = np.linalg.svd(scaled, full_matrices=False)
