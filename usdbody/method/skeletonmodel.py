@@ -45,6 +45,14 @@ class LinearSkeletonModel:
         g = self.w[:, :, None, None] * u[:, :, :, None] * axes[self.idx]  # (n, K, k, c)
         self.g = np.ascontiguousarray(g.transpose(1, 2, 0, 3))  # (K, k, n, c)
         self.regressor = regressor
+        # Vertex v's rows of A on its own 6K unknowns (T then s of each influence), for skinning
+        # a few bodies as one gather and one stacked (1, 6K) @ (6K, 3) product per vertex.
+        h = np.zeros((self.n, self.k_inf, 6, 3))
+        for c in range(3):
+            h[:, :, c, c] = self.w
+        h[:, :, 3:, :] = g
+        self.h = h.reshape(self.n, 6 * self.k_inf, 3)
+        self.h_cols = (6 * self.idx[:, :, None] + np.arange(6)).ravel()  # into (m, 6) [T | s], flat
 
     # ------------------------------------------------------------------ products
 
@@ -57,20 +65,19 @@ class LinearSkeletonModel:
             out += self.w[:, i, None] * t[:, self.idx[:, i]]
         return out
 
-    def skin_s(self, s: np.ndarray) -> np.ndarray:
-        """``A_s s``: s (b, m, 3) -> (b, n, 3)."""
-        if s.shape[0] >= SPARSE_FROM:
-            return (self._sparse["a_s"] @ s.reshape(s.shape[0], -1).T).T.reshape(-1, self.n, 3)
-        out = np.zeros((s.shape[0], self.n, 3))
-        for i in range(self.k_inf):
-            si = s[:, self.idx[:, i]]  # (b, n, 3)
-            for k in range(3):
-                out += si[:, :, k, None] * self.g[i, k]
-        return out
-
     def skin(self, t: np.ndarray, s: np.ndarray) -> np.ndarray:
         """``b0 + A [T; s]``: t, s (b, m, 3) -> skeleton-space points (b, n, 3)."""
-        return self.b0 + self.skin_t(t) + self.skin_s(s)
+        b = t.shape[0]
+        if b >= SPARSE_FROM:
+            sp = self._sparse
+            return (self.b0 + (sp["a_t"] @ t.reshape(b, -1).T).T.reshape(b, self.n, 3)
+                    + (sp["a_s"] @ s.reshape(b, -1).T).T.reshape(b, self.n, 3))
+        out = np.empty((b, self.n, 3))
+        for i in range(b):
+            x = np.concatenate([t[i], s[i]], axis=1).ravel()  # (6m,)
+            rows = np.take(x, self.h_cols).reshape(self.n, 1, 6 * self.k_inf)
+            out[i] = self.b0 + np.matmul(rows, self.h)[:, 0]
+        return out
 
     def at_r(self, r: np.ndarray) -> np.ndarray:
         """``A_T^T r``: r (b, n, 3) -> (b, m, 3)."""
