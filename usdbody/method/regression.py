@@ -24,11 +24,19 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
-def _stats():
-    """scipy.stats, imported on first use: it costs about a second, and only fitting needs it."""
-    import scipy.stats
+def _t_sf(t, df):
+    """Student's t survival function: scipy.stats.t.sf's values, from the scipy.special function
+    it calls (scipy.stats itself took 0.9-1.9 s to import, a large part of a 60-body fit)."""
+    from scipy.special import stdtr
 
-    return scipy.stats
+    return stdtr(df, -np.asarray(t, dtype=np.float64))
+
+
+def _f_sf(f, dfn, dfd):
+    """F survival function, as scipy.stats.f.sf gives it for finite degrees of freedom."""
+    from scipy.special import fdtrc
+
+    return fdtrc(dfn, dfd, np.asarray(f, dtype=np.float64))
 
 from ..errors import ParameterError
 
@@ -278,9 +286,9 @@ def fit_wls(
         coef=coef,
         se=se,
         t=t,
-        p_values=2.0 * _stats().t.sf(np.abs(t), df),
+        p_values=2.0 * _t_sf(np.abs(t), df),
         f_ratio=f_ratio,
-        f_p_value=_stats().f.sf(f_ratio, p, df),
+        f_p_value=_f_sf(f_ratio, p, df),
         r2=r2,
         scale=scale,
         cov_unscaled=cov,
