@@ -180,6 +180,21 @@ class _Separation:
         self._count += 1
 
 
+def _rig_order(source: MakeHumanSource, template: Template | None) -> tuple:
+    """(rig name, its spec, (n_joints,) spec joint of each template joint)."""
+    rig = str(template.info.get("rig", "game_engine")) if template is not None else "game_engine"
+    spec = source.rig_spec(rig)
+    order = np.arange(len(spec.bone_names))
+    if template is not None:
+        names = template.rig.joint_names
+        bones = [p.rsplit("/", 1)[-1] for p in spec.joint_paths]  # bone names as joint identifiers
+        missing = sorted(set(names) - set(bones))
+        if missing or len(names) != len(bones):
+            raise ParameterError(f"template joints do not match rig {rig!r} (e.g. {missing[:1] or names[:1]})")
+        order = np.array([bones.index(n) for n in names])
+    return rig, spec, order
+
+
 def sample_population(
     source: MakeHumanSource,
     count: int,
@@ -203,16 +218,7 @@ def sample_population(
     skew = float(skew)
     if not (np.isfinite(skew) and -1.0 <= skew <= 1.0):
         raise ParameterError(f"skew={skew!r}, expected a correlation in [-1, 1]")
-    rig = str(template.info.get("rig", "game_engine")) if template is not None else "game_engine"
-    spec = source.rig_spec(rig)
-    order = np.arange(len(spec.bone_names))
-    if template is not None:
-        names = template.rig.joint_names
-        bones = [p.rsplit("/", 1)[-1] for p in spec.joint_paths]  # bone names as joint identifiers
-        missing = sorted(set(names) - set(bones))
-        if missing or len(names) != len(bones):
-            raise ParameterError(f"template joints do not match rig {rig!r} (e.g. {missing[:1] or names[:1]})")
-        order = np.array([bones.index(n) for n in names])
+    rig, spec, order = _rig_order(source, template)
     n_body = source.base_mesh().n_body
 
     rng = np.random.default_rng(int(seed))
@@ -263,3 +269,40 @@ def sample_population(
             }
         )
     return BodySet(tuple(names), (sex,) * count, points, tuple(provenance), joints)
+
+
+def twin_population(
+    source: MakeHumanSource,
+    count: int,
+    sex: str,
+    seed: int,
+    weights=((0.1, 0.3), (0.7, 0.9)),
+    skew: float = 0.0,
+    template: Template | None = None,
+) -> tuple:
+    """The same ``count`` people at two weight sliders: (BodySet a, BodySet b), names alike.
+
+    The people are :func:`sample_population`'s (seed, skew); person i's weights are drawn, in
+    order, uniform on weights[0] then on weights[1] by a generator seeded with ``seed`` (as
+    tools/heldback_check.py draws its twins), and each body is :func:`body_from_provenance`'s.
+    Provenance entries gain ``twin`` ("a"/"b") and carry the weight used.
+    """
+    (lo_a, hi_a), (lo_b, hi_b) = (tuple(float(v) for v in w) for w in weights)
+    if not (0.0 <= lo_a <= hi_a <= 1.0 and 0.0 <= lo_b <= hi_b <= 1.0):
+        raise ParameterError(f"twin weights {weights!r}: expected two ranges LO<=HI within [0, 1]")
+    people = sample_population(source, count, sex, seed, skew=skew, template=template)
+    _, spec, order = _rig_order(source, template)
+    groups = source.vertex_groups()
+    n_body = source.base_mesh().n_body
+    rng = np.random.default_rng(int(seed))
+    states = {"a": ([], [], []), "b": ([], [], [])}
+    for prov in people.provenance:
+        for twin, w in zip("ab", (rng.uniform(lo_a, hi_a), rng.uniform(lo_b, hi_b))):
+            full = body_from_provenance(source, prov, full=True, weight=w)
+            pts, jts, provs = states[twin]
+            pts.append(full[:n_body])
+            jts.append(evaluate_placements(spec, full, groups)[0][order])
+            provs.append({**prov, "twin": twin, "stature_cm": 100.0 * float(np.ptp(full[:n_body, 1])),
+                          "macros": {**prov["macros"], "weight": float(w)}})
+    return tuple(BodySet(people.names, people.sexes, np.array(pts), tuple(provs), np.array(jts))
+                 for pts, jts, provs in states.values())

@@ -15,7 +15,9 @@ from .calibration import CalibrationResult, calibrate, parse_constraints
 from ..errors import ParameterError, SkeletonMismatchError, TopologyError
 from .guards import REFUSE_SDS, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
-from .personal import DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, cross_validate, fit_person_terms
+from .personal import (DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, _linear, cross_validate,
+                       fit_person_terms, identity_directions)
+from .pairs import DEFAULT_PAIR_RANKS, PairCV, PairTerms, cross_validate_pairs, fit_pair_terms, learned_columns
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
 from ..types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
@@ -89,6 +91,8 @@ class BodyShapeModel:
     ``selection_`` (CVResult), ``method_`` ("person" or "linear"), ``person_`` (PersonTerms of the
     chosen rank, None for linear), ``joint_params_`` (tuple). ``regression_`` is always the paper's
     full linear fit (the report's tables); ``person_.fit`` holds the person model's terms.
+    After :meth:`fit_pairs`: ``pairs_`` (PairTerms), ``pair_selection_`` (PairCV) and ``change_``
+    ("pairs" when modify uses the pairs' change, else "cross-sectional").
     """
 
     def __init__(self, parameters: Sequence[str] = DEFAULT_PARAMETERS, variance: float = 0.99,
@@ -221,6 +225,7 @@ class BodyShapeModel:
     def _select(self, template, x, say, select: bool = True) -> None:
         """Cross-validate the identity ranks; keep the person model of the best rank, or the linear one."""
         self.person_, self.selection_ = None, None
+        self.pairs_, self.pair_selection_, self.change_ = None, None, "cross-sectional"
         self.joint_params_ = self._joint_params() if self.method == "person" else self.parameters
         self.method_ = self.method
         fixed = self.fixed_slopes()
@@ -238,6 +243,45 @@ class BodyShapeModel:
             self.person_ = fit_person_terms(x, self.coefficients_, self.weights_, metric, k,
                                             self.parameters, self.pca_.coefficient_names_,
                                             fixed if fixed.any() else None)
+
+    def fit_pairs(self, template: Template, a_points, b_points, x_a, x_b, ranks=DEFAULT_PAIR_RANKS,
+                  folds: int | None = None, progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
+        """Learn the change of shape from the same people in two states (see :mod:`usdbody.method.pairs`).
+
+        a_points, b_points : (n, n_vertices, 3) person i in state a and b; x_a, x_b : (n, p) their
+        measured parameters in model order. Cross-validation over folds of people (``folds``, default
+        the model's) keeps the pairs' change or the cross-sectional one (``change_``); E(x) stays the
+        examples'. Returns self.
+        """
+        say = progress or (lambda step: None)
+        if self.method_ != "person":
+            raise ParameterError("pairs: the linear model is the paper's (its change is learned across people); "
+                                 "use --method person")
+        x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+        say("encoding the pairs")
+        c_a, c_b = (self.pca_.stack_coefficients(self.pca_.transform(decompose(template, np.asarray(p)),
+                                                                     residual=False)[0]) for p in (a_points, b_points))
+        c_a, c_b = np.atleast_2d(c_a), np.atleast_2d(c_b)
+        dx, dc = x_b - x_a, c_b - c_a
+        x_ex = np.stack([self.measurements_[p] for p in self.parameters], axis=1)
+        learned = learned_columns(dx, x_ex, self.parameters)
+        base = self.person_.slopes_for(np.zeros(self.person_.k))
+        metric = vertex_metric(self, template)
+        linear = _linear(x_ex, self.coefficients_, self.weights_)
+        residual = self.coefficients_ - linear[0] - x_ex @ linear[1:]
+        kmax = max(ranks)
+        directions, _ = identity_directions(residual, metric, self.weights_, kmax)
+        z = (c_a - linear[0] - x_a @ linear[1:]) @ directions.T
+        self.change_ = "cross-sectional"
+        cross = np.array([self.delta(c, s, t) for c, s, t in zip(c_a, x_a, x_b)])
+        say("cross-validating the pairs")
+        cv = cross_validate_pairs(dx, dc, z, cross, learned, base, metric, ranks, folds or self.folds)
+        k = cv.best if cv.best is not None else cv.ranks[int(np.argmin(cv.rms_m))]
+        self.pairs_ = fit_pair_terms(dx, dc, z[:, :k], learned, base, linear, directions[:k], self.parameters,
+                                     self.pca_.coefficient_names_)
+        self.pair_selection_ = cv
+        self.change_ = "pairs" if cv.best is not None else "cross-sectional"
+        return self
 
     def _info(self, name, values):
         std, mean = _weighted_std(values, self.weights_)
@@ -300,6 +344,8 @@ class BodyShapeModel:
     def delta(self, coefficients, x_src, x_trg) -> np.ndarray:
         """(K,) change of coefficients for the body ``coefficients`` (K,) moved from x_src (p,) to x_trg (p,)."""
         x_src, x_trg = np.asarray(x_src, dtype=np.float64), np.asarray(x_trg, dtype=np.float64)
+        if getattr(self, "change_", "cross-sectional") == "pairs":
+            return self.pairs_.delta(coefficients, x_src, x_trg)
         if getattr(self, "person_", None) is not None:
             return self.person_.delta(coefficients, x_src, x_trg)
         return self.regression_.delta(x_src, x_trg)
@@ -329,8 +375,12 @@ class BodyShapeModel:
         base = self.decode(template, zero).points
         out = {}
         # The average person's slopes; the person-dependent part needs a person (see delta).
-        slopes = self.person_.slopes_for(np.zeros(self.person_.k)) if getattr(self, "person_", None) is not None \
-            else self.regression_.slopes  # (K, p)
+        if getattr(self, "change_", "cross-sectional") == "pairs":
+            slopes = self.pairs_.slopes_for(np.zeros(self.pairs_.k))
+        elif getattr(self, "person_", None) is not None:
+            slopes = self.person_.slopes_for(np.zeros(self.person_.k))
+        else:
+            slopes = self.regression_.slopes  # (K, p)
         for i, p in enumerate(self.parameter_names):
             out[p] = self.decode(template, zero + slopes[:, i]).points - base
         return out
@@ -372,6 +422,14 @@ class BodyShapeModel:
         if self.person_ is not None:
             d.update(self.person_.to_arrays("person"))
             d.update(_fit_to_arrays(self.person_.fit, "person/fit"))
+        if getattr(self, "pairs_", None) is not None:
+            cv = self.pair_selection_
+            d.update(self.pairs_.to_arrays("pairs"))
+            d["pairs/change"] = np.array([self.change_])
+            d["pairs/cv/ranks"] = np.array(cv.ranks, dtype=np.int64)
+            d["pairs/cv/rms_m"] = cv.rms_m
+            d["pairs/cv/per_pair"] = cv.per_pair
+            d["pairs/cv/settings"] = np.array([cv.cross_sectional_rms_m, cv.folds, cv.n_pairs], dtype=np.float64)
         c = self.calibration_
         if c is not None:
             d["calibration/constraints"] = np.array([str(x) for x in c.constraints])
@@ -445,6 +503,15 @@ class BodyShapeModel:
                                     _fit_from_arrays(d, "person/fit"))
         elif m.method_ != "linear":
             raise ValueError(f"unknown model method {m.method_!r}")
+        m.pairs_, m.pair_selection_, m.change_ = None, None, "cross-sectional"
+        if "pairs/change" in d:
+            m.pairs_ = PairTerms.from_arrays(d, "pairs")
+            m.change_ = str(np.asarray(d["pairs/change"]).ravel()[0])
+            cs, folds, n_pairs = (float(v) for v in np.asarray(d["pairs/cv/settings"], float))
+            ranks = tuple(int(k) for k in np.asarray(d["pairs/cv/ranks"]).ravel())
+            m.pair_selection_ = PairCV(ranks, np.asarray(d["pairs/cv/rms_m"], float).ravel(), cs,
+                                       np.asarray(d["pairs/cv/per_pair"], float).reshape(len(ranks) + 1, -1),
+                                       int(folds), m.pairs_.learned, int(n_pairs))
         if "calibration/constraints" in d:
             cons = parse_constraints([str(x) for x in d["calibration/constraints"]])
             b = np.asarray(d["calibration/bounds"], dtype=np.float64)
