@@ -14,6 +14,11 @@ measured stature error. The models are fitted on the bundled 60-body set of that
 --train-count M on M bodies that `usdbody population` regenerates deterministically (female seed 11,
 male seed 12, the sample sets' generator settings).
 
+--train-pairs M also regenerates M training twins per sex (`usdbody population --twins 0.1:0.3
+0.7:0.9 --skew 0`, female seed 21, male seed 22: seeds that neither the test pairs, the validation
+seeds 777-780 nor the sample sets use) and fits the default model with `fit --pairs`, so that its
+change of shape is learned within people; the linear (paper) model stays as it is.
+
 --seed S draws other people than the test pairs (seed 4242): validation twins on which to choose a
 model without tuning it on the test pairs. --breakdown says where the default model's error lives:
 the RMS per body region, and the error when one component (joint translations, joint scales,
@@ -22,7 +27,7 @@ three: the floor of the PCA, the part of the change outside the kept components)
 
 Run from the repository root:
   python tools/heldback_check.py [N] [--sex female|male|both] [--exact] [--train-count M] [--calibrated]
-                                 [--seed S] [--breakdown]
+                                 [--seed S] [--breakdown] [--train-pairs M]
 """
 
 from __future__ import annotations
@@ -48,8 +53,13 @@ ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "sample_assets"
 SEED = 4242
 TRAIN_SEEDS = {"female": 11, "male": 12}
+TWIN_SEEDS = {"female": 21, "male": 22}
+RESERVED_SEEDS = {SEED, 777, 778, 779, 780, *TRAIN_SEEDS.values()}  # test, validation, sample sets
+assert not RESERVED_SEEDS & set(TWIN_SEEDS.values())
+TWIN_WEIGHTS = ("0.1:0.3", "0.7:0.9")
 
-CONFIGS = {"default (fit's choice)": [], "linear (paper)": ["--method", "linear"]}
+DEFAULT = "default (fit's choice)"
+CONFIGS = {DEFAULT: [], "linear (paper)": ["--method", "linear"]}
 CALIBRATED = {"linear, calibrated, weights in [0.1, 10]": ["--method", "linear", "--calibrate", "--bounds", "0.1", "10"],
               "linear, calibrated, least-norm (paper)": ["--method", "linear", "--calibrate"]}
 
@@ -67,9 +77,16 @@ def pairs(sex: str, n: int, seed: int = SEED):
     return out
 
 
-def fit_models(sex: str, configs: dict, train_count: int | None, d: Path) -> dict:
+def fit_models(sex: str, configs: dict, train_count: int | None, d: Path, train_pairs: int | None = None) -> dict:
     examples = SAMPLE / f"examples_{sex}.usdc"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        pairs = []
+        if train_pairs:
+            twins = [str(d / f"twins_{sex}_{s}.usdc") for s in "ab"]
+            assert main(["population", "--source", str(SAMPLE / "makehuman"), "--count", str(train_pairs), "--sex",
+                         sex, "--seed", str(TWIN_SEEDS[sex]), "--skew", "0", "--twins", *TWIN_WEIGHTS,
+                         "--template", str(SAMPLE / "template.usda"), "--out", *twins]) == 0
+            pairs = ["--pairs", *twins]
         if train_count:
             examples = d / f"train_{sex}.usdc"
             assert main(["population", "--source", str(SAMPLE / "makehuman"), "--count", str(train_count), "--sex",
@@ -78,6 +95,7 @@ def fit_models(sex: str, configs: dict, train_count: int | None, d: Path) -> dic
         models = {}
         for label, extra in configs.items():
             path = d / f"{sex}_{len(models)}.usdc"
+            extra = [*extra, *pairs] if label == DEFAULT else extra
             assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples", str(examples), *extra,
                          "--out", str(path)]) == 0
             models[label] = read_model(path)[0]
@@ -114,20 +132,22 @@ def breakdown(model, template, ps, sex: str) -> dict:
 
 
 def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count: int | None = None,
-        calibrated: bool = False, seed: int = SEED, show_breakdown: bool = False) -> dict:
+        calibrated: bool = False, seed: int = SEED, show_breakdown: bool = False,
+        train_pairs: int | None = None) -> dict:
     template = skel_io.read_template(SAMPLE / "template.usda")
     configs = {**CONFIGS, **(CALIBRATED if calibrated else {})}
     results = {}
     for sex in sexes:
         with tempfile.TemporaryDirectory() as d:
-            models = fit_models(sex, configs, train_count, Path(d))
+            models = fit_models(sex, configs, train_count, Path(d), train_pairs)
         ps = pairs(sex, n, seed)
         rows = {label: [identity_test(m, template, a, b, sex, exact=exact) for a, b in ps] for label, m in models.items()}
         lin = np.array([r.modifier for r in rows["linear (paper)"]])
         stature = list(models["linear (paper)"].parameter_names).index("stature_cm")
         print(f"{sex}: {n} held-back pairs (seed {seed}), weight slider 0.1-0.3 -> 0.7-0.9, trained on "
               f"{train_count or 60} bodies{' (regenerated)' if train_count else ' (bundled set)'}"
-              f"{', --exact' if exact else ''}")
+              f"{', --exact' if exact else ''}"
+              + (f"; default's change from {train_pairs} training twins (seed {TWIN_SEEDS[sex]})" if train_pairs else ""))
         results[sex] = {}
         for label, rs in rows.items():
             m = models[label]
@@ -139,7 +159,8 @@ def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count:
                    "better_than_linear": int(np.sum(r[:, 1] / 1000 < lin - 1e-12)),
                    "ground_mm": 1000 * float(np.mean([x.ground_offset for x in rs])),
                    "stature_cm": float(np.mean([x.measured_error[stature] for x in rs])),
-                   "method": m.method_ + (f" rank {m.person_.k}" if m.person_ is not None else ""), "n": n}
+                   "method": m.method_ + (f" rank {m.person_.k}" if m.person_ is not None else "")
+                   + (f", change within pairs rank {m.pairs_.k}" if m.change_ == "pairs" else ""), "n": n}
             results[sex][label] = out
             print(f"  {label} [{out['method']}]:")
             print(f"    unchanged {out['unchanged_mm']:6.2f} mm   modifier {out['modifier_mm']:6.2f} mm "
@@ -149,7 +170,7 @@ def run(n: int = 20, sexes=("female", "male"), exact: bool = False, train_count:
                   f"{out['better_than_linear']}/{n}; ground offset {out['ground_mm']:+.2f} mm, "
                   f"stature {out['stature_cm']:+.2f} cm from the target")
         if show_breakdown:
-            bd = breakdown(models["default (fit's choice)"], template, ps, sex)
+            bd = breakdown(models[DEFAULT], template, ps, sex)
             results[sex]["breakdown"] = bd
             print("  where the default model's error lives (mean RMS mm; one-shot step, ground held):")
             print("    " + " " * 22 + "".join(f"{r:>8s}" for r in (*bd["regions"], "body")))
@@ -171,6 +192,10 @@ if __name__ == "__main__":
     ap.add_argument("--seed", type=int, default=SEED,
                     help=f"people's seed (default {SEED}, the test pairs; another seed gives validation twins)")
     ap.add_argument("--breakdown", action="store_true", help="the default model's error per region and component")
+    ap.add_argument("--train-pairs", type=int, metavar="M",
+                    help="fit the default model with --pairs on M regenerated training twins per sex")
     a = ap.parse_args()
+    if a.train_pairs is not None and a.seed in set(TWIN_SEEDS.values()):
+        ap.error(f"--seed {a.seed} draws the training twins' people")
     run(a.n, ("female", "male") if a.sex == "both" else (a.sex,), a.exact, a.train_count, a.calibrated, a.seed,
-        a.breakdown)
+        a.breakdown, a.train_pairs)

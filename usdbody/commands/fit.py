@@ -24,6 +24,19 @@ one person with about 0.43-0.50 of the unchanged error against 0.60-0.77 for the
 whose slopes would otherwise absorb the sample's correlations; with several parameters the
 regression separates them anyway, and strongly unequal weights add variance (see the README).
 
+--pairs A_SET B_SET learns the change of shape from the same people in two states (a studio's
+before/after scans of one actor): two correspondence sets with the same body names, person i in
+state A and in state B. E(x) (synthesize, report) still comes from --examples; the change that
+`modify` applies, Δc = S·Δx (PCA coefficients against the measured parameter change), is fitted
+within people (first differences, no intercept: no change asked, no change made), optionally with
+slopes that follow the person's identity coordinates. Parameters the pairs hardly change (SD of
+their change below 0.25 of the examples' SD; stature in weight-change pairs) keep the slopes
+learned across people. Cross-validation over folds of people (--folds) keeps the pairs' change or
+the one learned across people; the summary prints both errors, the choice and the pairs'
+regression statistics (coefficient, SE, t, p per term; F per response). On held-back MakeHuman
+twins, 60 training pairs per sex bring the change to about 0.31 (women) and 0.39 (men) of the
+unchanged error on validation twins (README, Limits of the method). --pairs needs --method person.
+
 --chunk-size N reads, checks, measures and decomposes N bodies at a time and fits the PCA by
 randomised subspace iteration over body vectors spilled to a temporary folder (--scratch), so
 memory is bounded by the chunk, not by the sample; --examples then takes several files. The result
@@ -32,7 +45,8 @@ equals the in-memory fit to round-off (E(x) within 1e-9 relative on the sample s
 example:
   usdbody fit --template template --examples examples_female --out female_model.usdc
   usdbody fit ... --calibrate --bounds 0.1 10 --out female_calibrated.usdc
-  usdbody fit --template template --examples scans_a.usdc scans_b.usdc --chunk-size 250 --out big.usdc"""
+  usdbody fit --template template --examples scans_a.usdc scans_b.usdc --chunk-size 250 --out big.usdc
+  usdbody fit --template template --examples examples_male --pairs before.usdc after.usdc --out male_model.usdc"""
 
 
 def add_arguments(p):
@@ -59,6 +73,9 @@ def add_arguments(p):
     p.add_argument("--ranks", nargs="+", type=int, metavar="K", default=None,
                    help="identity ranks to cross-validate (default 0 1 2 3 4 6 8; 0 = no interactions)")
     p.add_argument("--folds", type=int, default=10, metavar="K", help="cross-validation folds (default 10)")
+    p.add_argument("--pairs", nargs=2, metavar=("A_SET", "B_SET"), type=input_path,
+                   help="learn the modifier's change from the same people in two states (sets with the same "
+                        "body names); cross-validated against the change learned across people")
     p.add_argument("--prune", type=float, metavar="P", help="set slopes with p-value above P to 0")
     p.add_argument("--chunk-size", type=int, metavar="N",
                    help="large samples: N bodies in memory at a time, PCA on chunks (several --examples allowed)")
@@ -73,6 +90,8 @@ def add_arguments(p):
 def run(args) -> int:
     import time
 
+    import numpy as np
+
     from ..errors import ParameterError
     from ..method.model import BodyShapeModel
     from ..method.regression import DEFAULT_PARAMETERS
@@ -83,7 +102,10 @@ def run(args) -> int:
     from ..usdio.stage import check_output_path
 
     out = check_output_path(args.out)
-    protect_inputs(out, args.template, *args.examples)
+    protect_inputs(out, args.template, *args.examples, *(args.pairs or ()))
+    if args.pairs and args.method != "person":
+        raise ParameterError("--pairs needs --method person (--method linear is the paper's model, its change "
+                             "learned across people)")
     if args.chunk_size is not None and args.chunk_size < 2:
         raise ParameterError(f"--chunk-size {args.chunk_size}: must be at least 2")
     if len(args.examples) > 1 and args.chunk_size is None:
@@ -103,9 +125,11 @@ def run(args) -> int:
                            calibration_bounds=tuple(args.bounds) if args.bounds else None, prune_alpha=args.prune,
                            method=args.method, joint_params=args.joint_params, folds=args.folds,
                            **({"ranks": tuple(args.ranks)} if args.ranks else {}))
-    with Steps(9, "fit", enabled=True if args.progress else None) as steps:
+    with Steps(9 + 3 * bool(args.pairs), "fit", enabled=True if args.progress else None) as steps:
         steps.say("reading")
         template = skel_io.read_template(args.template)
+        # Pairs are read and checked before anything is fitted: a mismatch costs no fit.
+        pairs = _read_pairs(args.pairs, template, steps.say) if args.pairs else None
         if args.chunk_size:
             from ..bulk.largefit import fit_chunked
             from ..usdio.example_chunks import iter_chunks
@@ -129,6 +153,14 @@ def run(args) -> int:
                                    names=bodies.names)
             check_measurements(measurements, [f"{examples}:{n}" for n in bodies.names])
             model.fit(template, bodies, measurements=measurements, progress=steps.say)
+        if pairs is not None:
+            sexes, a, b, ma, mb = pairs
+            other = sorted(set(sexes) - set(model.sexes_))
+            if other:
+                raise ParameterError(f"{args.pairs[0]}: holds {other[0]} bodies, the examples are "
+                                     f"{', '.join(sorted(set(model.sexes_)))}; pair the examples' sex")
+            x_of = (lambda m: np.stack([np.asarray(m.column(q), float) for q in model.parameter_names], axis=1))
+            model.fit_pairs(template, a, b, x_of(ma), x_of(mb), progress=steps.say)
         steps.say("writing")
         write_model(model, template, args.template, out)
     n_bodies = len(model.body_names_)
@@ -143,6 +175,44 @@ def run(args) -> int:
         print(f"  note: {out.name} is {out.stat().st_size / 2**20:.0f} MB of text; a .usdc model loads several "
               f"times faster in `modify`")
     return 0
+
+
+def _read_pairs(paths, template, say) -> tuple:
+    """(sexes (n,), a points (n, V, 3), b points, a measurements, b measurements), B in A's order.
+
+    The sets must hold the same body names (InputError naming the file and the body otherwise),
+    each pair one sex, every body plausible.
+    """
+    from ..errors import InputError
+    from ..method.anthropometry import measure
+    from ..method.landmarks import template_landmarks
+    from ..plausibility import check_body, check_measurements
+    from ..usdio import examples as examples_io
+
+    say("reading the pairs")
+    a, b = (examples_io.read_examples(p, template) for p in paths)
+    for (x, px), (y, py) in (((a, paths[0]), (b, paths[1])), ((b, paths[1]), (a, paths[0]))):
+        missing = [n for n in x.names if n not in set(y.names)]
+        if missing:
+            raise InputError(f"{py}: has no body {missing[0]!r}, the pair of {px}:{missing[0]} (--pairs sets must "
+                             f"hold the same people under the same names)")
+    order = [b.names.index(n) for n in a.names]
+    for i, j in enumerate(order):
+        if a.sexes[i] != b.sexes[j]:
+            raise InputError(f"{paths[1]}: {b.names[j]} is {b.sexes[j]}, in {paths[0]} it is {a.sexes[i]}")
+    say("checking the pairs")
+    landmarks = template_landmarks(template)
+    out = []
+    for s, p in ((a, paths[0]), (b, paths[1])):
+        pts = s.points if s is a else s.points[order]
+        names = s.names if s is a else tuple(s.names[j] for j in order)
+        for name, q in zip(names, pts):
+            check_body(q, f"{p}:{name}", reference=template.points)
+        m = measure(pts, template.face_vertex_counts, template.face_vertex_indices, list(a.sexes), landmarks,
+                    names=names)
+        check_measurements(m, [f"{p}:{n}" for n in names])
+        out.append((pts, m))
+    return a.sexes, out[0][0], out[1][0], out[0][1], out[1][1]
 
 
 def summary_record(model, n, out, seconds) -> dict:
@@ -171,7 +241,26 @@ def summary_record(model, n, out, seconds) -> dict:
                        "significant_f": int(np.sum(r.f_p_value < 0.05))},
         "warnings": list(getattr(model, "fit_notes_", [])),
         "model": _model_record(model),
+        "pairs": _pairs_record(model),
     }
+
+
+def _pairs_record(model) -> dict | None:
+    """The pair-learned change: its cross-validation, the choice and the regression's summary."""
+    import numpy as np
+
+    cv, terms = getattr(model, "pair_selection_", None), getattr(model, "pairs_", None)
+    if cv is None:
+        return None
+    r = terms.fit
+    return {"n_pairs": cv.n_pairs, "change": model.change_, "identity_rank": terms.k,
+            "learned": [p for p, use in zip(model.parameter_names, cv.learned) if use],
+            "cross_validation": {"folds": cv.folds, "cross_sectional_rms_mm": 1000 * cv.cross_sectional_rms_m,
+                                 "pairs": [{"rank": int(k), "rms_mm": 1000 * float(e)}
+                                           for k, e in zip(cv.ranks, cv.rms_m)]},
+            "regression": {"terms": list(r.param_names), "responses": int(r.n_responses),
+                           "residual_dof": int(r.df_resid), "r2_median": float(np.median(r.r2)),
+                           "significant_f": int(np.sum(r.f_p_value < 0.05))}}
 
 
 def _model_record(model) -> dict:
@@ -217,7 +306,40 @@ def summary(model, n, out, seconds) -> str:
     lines.append(f"  regression: {plural(len(r2), 'coefficient')}, {plural(dof, 'residual degree')} of freedom, "
                  f"R^2 median {np.median(r2):.3f}, {int(np.sum(model.regression_.f_p_value < 0.05))} with F p < 0.05")
     lines.extend(selection_lines(model))
+    lines.extend(pair_lines(model))
     return "\n".join(lines)
+
+
+def pair_lines(model, responses: int = 3) -> list:
+    """The pairs' cross-validation, the change kept, and the first-difference regression's statistics."""
+    import numpy as np
+
+    cv, terms = getattr(model, "pair_selection_", None), getattr(model, "pairs_", None)
+    if cv is None:
+        return []
+    learned = [p for p, use in zip(model.parameter_names, cv.learned) if use]
+    kept = [p for p, use in zip(model.parameter_names, cv.learned) if not use]
+    lines = [f"  change of shape on {cv.n_pairs} pairs (the same people in two states), {cv.folds}-fold "
+             f"cross-validated over people, RMS vertex error of the predicted change:",
+             f"    {'learned across people (examples)':<36} {1000 * cv.cross_sectional_rms_m:7.3f} mm"
+             + ("  <- kept" if model.change_ != "pairs" else "")]
+    for k, e in zip(cv.ranks, cv.rms_m):
+        mark = "  <- kept" if model.change_ == "pairs" and k == terms.k else ""
+        lines.append(f"    {f'learned within pairs, rank {k}':<36} {1000 * e:7.3f} mm  "
+                     f"{100 * (e / cv.cross_sectional_rms_m - 1):+5.1f} %{mark}")
+    r = terms.fit
+    lines.append(f"  pairs' regression (first differences, no intercept; {', '.join(learned)} learned"
+                 + (f", {', '.join(kept)} from the examples" if kept else "") + f"): {r.n_responses} coefficients, "
+                 f"{r.df_resid} residual degrees of freedom, R^2 median {np.median(r.r2):.3f}, "
+                 f"{int(np.sum(r.f_p_value < 0.05))} with F p < 0.05")
+    order = np.argsort(-np.nan_to_num(r.f_ratio))[:responses]
+    for i in order:
+        terms_text = "; ".join(f"{n} {r.coef[i, j + 1]:.4g} (SE {r.se[i, j + 1]:.2g}, t {r.t[i, j + 1]:.3g}, "
+                               f"p {r.p_values[i, j + 1]:.2g})" for j, n in enumerate(r.param_names))
+        lines.append(f"    {r.response_names[i]:<16} F {r.f_ratio[i]:.4g} (p {r.f_p_value[i]:.2g}): {terms_text}")
+    lines.append("  model: modify applies the change " + ("learned within the pairs" if model.change_ == "pairs"
+                                                         else "learned across people (the pairs' did not do better)"))
+    return lines
 
 
 def selection_lines(model) -> list:
