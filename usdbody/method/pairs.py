@@ -50,11 +50,16 @@ def fit_first_difference(dx, dy, param_names, response_names) -> RegressionFit:
         raise ParameterError(f"{n} pairs for {q} learned parameters; need at least {q + 2}")
     if not (np.isfinite(dx).all() and np.isfinite(dy).all()):
         raise ParameterError("pair changes must be finite")
-    gram = dx.T @ dx
-    if np.linalg.cond(gram) > 1e12:
-        raise ParameterError(f"the pairs' changes of {', '.join(param_names)} are collinear or constant")
-    gi = np.linalg.inv(gram)
-    beta = np.linalg.solve(gram, dx.T @ dy)  # (q, r)
+    # QR of the column-scaled design: the normal equations would square its condition number.
+    scale_x = np.sqrt(np.mean(dx**2, axis=0))
+    if not np.all(scale_x > 0):
+        raise ParameterError(f"the pairs do not change {param_names[int(np.argmin(scale_x))]}")
+    qm, rm = np.linalg.qr(dx / scale_x)
+    if np.linalg.cond(rm) > 1e6:
+        raise ParameterError(f"the pairs' changes of {', '.join(param_names)} are collinear")
+    r_inv = np.linalg.inv(rm)
+    gi = (r_inv @ r_inv.T) / np.outer(scale_x, scale_x)  # (dxᵀ dx)⁻¹
+    beta = (r_inv @ (qm.T @ dy)) / scale_x[:, None]  # (q, r)
     resid = dy - dx @ beta
     df = n - q
     rss = np.sum(resid**2, axis=0)
