@@ -209,3 +209,30 @@ def test_mismatched_or_misused_pairs_are_refused_in_one_line(bodies, tmp_path, c
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--method person" in err
     assert not out.exists()
+
+
+def test_population_twins_are_heldback_checks_pairs_and_refuse_bad_usage(tmp_path, capsys):
+    from usdbody.makehuman.population import body_from_provenance, sample_population
+    from usdbody.makehuman.source import MakeHumanSource
+
+    a, b = tmp_path / "a.usdc", tmp_path / "b.usdc"
+    args = ["population", "--source", str(SAMPLE / "makehuman"), "--count", "3", "--sex", "male", "--seed", "5",
+            "--skew", "0", "--template", str(SAMPLE / "template.usda"), "--twins", "0.1:0.3", "0.7:0.9"]
+    assert main([*args, "--out", str(a), str(b)]) == 0
+    template = skel_io.read_template(SAMPLE / "template.usda")
+    sa, sb = (examples_io.read_examples(p, template) for p in (a, b))
+    assert sa.names == sb.names
+    # as tools/heldback_check.py's pairs() builds them
+    source = MakeHumanSource(SAMPLE / "makehuman")
+    people = sample_population(source, 3, "male", 5, skew=0.0, template=template)
+    rng = np.random.default_rng(5)
+    for i, prov in enumerate(people.provenance):
+        lo, hi = rng.uniform(0.1, 0.3), rng.uniform(0.7, 0.9)
+        assert np.allclose(sa.points[i], body_from_provenance(source, prov, weight=lo), atol=1e-6)
+        assert np.allclose(sb.points[i], body_from_provenance(source, prov, weight=hi), atol=1e-6)
+    capsys.readouterr()
+    for bad in (["--out", str(tmp_path / "c.usdc")], ["--out", str(a), str(a)], ["--twins", "0.9:0.1", "1", "--out",
+                                                                                   str(a), str(b)]):
+        assert main([*(args if bad[0] != "--twins" else args[:-3]), *bad]) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "c.usdc").exists()
