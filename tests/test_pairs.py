@@ -11,7 +11,7 @@ import statsmodels.api as sm
 from conftest import SAMPLE
 from usdbody.cli import main
 from usdbody.method.model import BodyShapeModel
-from usdbody.method.pairs import cross_validate_pairs, fit_first_difference, fit_pair_terms, learned_columns
+from usdbody.method.pairs import cross_validate_pairs, fit_first_difference, fit_pair_terms, pair_basis
 from usdbody.types import BodySet
 from usdbody.usdio import examples as examples_io
 from usdbody.usdio import skel as skel_io
@@ -36,9 +36,9 @@ def planted(n=40, K=7, p=3, k=1, seed=0, noise=0.0):
 
 def test_first_difference_recovers_a_planted_change_exactly():
     d = planted()
-    learned = np.ones(3, bool)
-    terms = fit_pair_terms(d["dx"], d["dc"], d["z"], learned, np.zeros((7, 3)), d["linear"], d["directions"],
-                           ("a", "b", "c"), [f"r{i}" for i in range(7)])
+    # every direction learned: the coordinates are the changes themselves
+    terms = fit_pair_terms(d["dx"], d["dc"], d["z"], np.eye(3), np.eye(3), np.zeros((7, 3)), d["linear"],
+                           d["directions"], ("a", "b", "c"), [f"r{i}" for i in range(7)])
     # the person's own slopes, and so their change, are the planted ones
     for i in (0, 13, 39):
         z_i = terms.identity(d["c_a"][i], d["x_a"][i])
@@ -53,21 +53,33 @@ def test_first_difference_recovers_a_planted_change_exactly():
     assert np.allclose(terms.fit.intercepts, 0.0)
 
 
-def test_unlearned_parameters_keep_the_base_slopes():
-    d = planted(k=1)
+def test_the_part_of_a_change_the_pairs_do_not_span_keeps_the_base_slopes():
     rng = np.random.default_rng(1)
-    base = rng.normal(size=(7, 3))
-    b = d["b"].copy()
-    b[:, 2] = base[:, 2]  # stature's slope comes from the examples; its interactions are not planted
-    dc = np.einsum("nrp,np->nr", b[None] + np.einsum("rpk,nk->nrp", np.where(np.arange(3)[None, :, None] < 2,
-                                                                            d["h"], 0.0), d["z"]), d["dx"])
-    learned = np.array([True, True, False])
-    terms = fit_pair_terms(d["dx"], dc, d["z"], learned, base, d["linear"], d["directions"], ("a", "b", "c"),
-                           [f"r{i}" for i in range(7)])
-    assert terms.fit.param_names == ("d_a", "d_b", "d_a*id0", "d_b*id0")
-    for i in (2, 30):
-        assert np.allclose(terms.delta(d["c_a"][i], d["x_a"][i], d["x_a"][i] + d["dx"][i]), dc[i], atol=1e-9)
-        assert np.allclose(terms.slopes_for(d["z"][i])[:, 2], base[:, 2])
+    n, K = 40, 7
+    x_ex = rng.normal(size=(60, 3)) * [5.0, 0.05, 10.0]
+    # weight-change pairs: fat and hip/waist move together, stature hardly
+    w = rng.normal(size=n)
+    dx = np.column_stack([6.0 * w, -0.04 * w + 0.004 * rng.normal(size=n), 0.3 * rng.normal(size=n)])
+    basis, back, spread = pair_basis(dx, x_ex, ("fat", "hw", "stature"))
+    # a second implementation: the SVD of the standardised changes
+    sd = x_ex.std(axis=0)
+    _, sv, vt = np.linalg.svd(dx / sd, full_matrices=False)
+    assert np.allclose(spread, sv / np.sqrt(n), rtol=1e-9)
+    assert basis.shape == (3, 1) and spread[1] < 0.5 <= spread[0]
+    proj = sd[:, None] * np.outer(vt[0], vt[0]) / sd[None, :]  # Δx -> its spanned part
+    assert np.allclose(basis @ back, proj.T, atol=1e-12)
+    own, base = rng.normal(size=(K, 3)), rng.normal(size=(K, 3))
+    dc = dx @ (own @ proj + base @ (np.eye(3) - proj)).T
+    terms = fit_pair_terms(dx, dc, np.zeros((n, 0)), basis, back, base, np.zeros((4, K)), np.zeros((0, K)),
+                           ("fat", "hw", "stature"), [f"r{i}" for i in range(K)])
+    assert terms.fit.param_names[0].startswith("dir0 = ")
+    assert np.allclose(terms.slopes_for(np.zeros(0)), own @ proj + base @ (np.eye(3) - proj), atol=1e-9)
+    alone = np.array([0.0, 0.0, 5.0])  # stature alone: mostly the base slopes
+    assert np.allclose(terms.delta(np.zeros(K), np.zeros(3), alone), (own @ proj + base @ (np.eye(3) - proj)) @ alone)
+    from usdbody.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="too little"):
+        pair_basis(dx * 0.01, x_ex, ("fat", "hw", "stature"))
 
 
 def test_first_difference_statistics_match_statsmodels_ols_without_constant():
@@ -88,10 +100,10 @@ def test_first_difference_statistics_match_statsmodels_ols_without_constant():
 
 def test_cross_validation_over_people_refits_by_hand_and_prefers_the_true_change():
     d = planted(n=30, k=1, noise=0.05)
-    learned = np.ones(3, bool)
     metric = np.eye(7)
     wrong = d["dx"] @ d["b"].T * 0.5  # a cross-sectional change of half the true size
-    cv = cross_validate_pairs(d["dx"], d["dc"], d["z"], wrong, learned, np.zeros((7, 3)), metric, (0, 1), folds=5)
+    cv = cross_validate_pairs(d["dx"], d["dc"], d["z"], wrong, np.eye(3), np.eye(3), np.zeros((7, 3)), metric, (0, 1),
+                              folds=5)
     err = np.zeros(30)
     for f in range(5):
         test = np.arange(30) % 5 == f
@@ -100,17 +112,6 @@ def test_cross_validation_over_people_refits_by_hand_and_prefers_the_true_change
     assert cv.rms_m[0] == pytest.approx(np.sqrt(err.mean()), rel=1e-9)
     assert cv.cross_sectional_rms_m == pytest.approx(np.sqrt(np.mean(np.sum((wrong - d["dc"]) ** 2, axis=1))))
     assert cv.best == 1  # the planted change follows the person
-
-
-def test_parameters_the_pairs_hardly_change_are_not_learned():
-    rng = np.random.default_rng(3)
-    x = rng.normal(size=(50, 3)) * [5.0, 0.05, 10.0]
-    dx = rng.normal(size=(20, 3)) * [6.0, 0.05, 0.3]
-    assert learned_columns(dx, x, ("fat", "hw", "stature")).tolist() == [True, True, False]
-    from usdbody.errors import ParameterError
-
-    with pytest.raises(ParameterError, match="none of the parameters"):
-        learned_columns(dx * 0.01, x, ("fat", "hw", "stature"))
 
 
 @pytest.fixture(scope="module")
@@ -126,12 +127,12 @@ def test_model_learns_a_planted_change_from_pair_bodies_and_round_trips(bodies):
     rng = np.random.default_rng(5)
     K = model.coefficients_.shape[1]
     x_a = np.stack([model.measurements_[p] for p in model.parameter_names], axis=1)
-    dx = rng.normal(size=x_a.shape) * [4.0, 0.03, 6.0]
+    dx = rng.normal(size=x_a.shape) * [8.0, 0.08, 12.0]  # every direction spanned
     s_true = rng.normal(size=(K, 3)) * 0.01
     c_a, r_a = zip(*(model.encode(template, p) for p in sub.points))
     b_points = np.array([model.decode(template, c + s_true @ d, r).points for c, r, d in zip(c_a, r_a, dx)])
     model.fit_pairs(template, sub.points, b_points, x_a, x_a + dx, ranks=(0,), folds=4)
-    assert model.change_ == "pairs" and model.pairs_.learned.all()
+    assert model.change_ == "pairs" and model.pairs_.basis.shape == (3, 3)
     # A planted coefficient change reaches the bodies' re-measured coefficients through a fixed linear
     # map P (points -> body vector is a projection); the change within people is exactly P s_true.
     expected = np.stack([model.encode(template, model.decode(template, c_a[0] + s_true[:, j], r_a[0]).points)[0]
@@ -177,7 +178,9 @@ def test_fit_pairs_cli_reports_and_modify_keeps_identity(bodies, tmp_path, capsy
     assert main(["fit", "--template", str(SAMPLE / "template.usda"), "--examples", str(a), "--pairs", str(a), str(b),
                  "--ranks", "0", "--folds", "4", "--out", str(out), "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)["pairs"]
-    assert rec["n_pairs"] == N and rec["learned"] == ["fat_percent", "hip_waist_ratio"]
+    assert rec["n_pairs"] == N and len(rec["directions"]) == sum(v >= 0.5 for v in rec["spread"]) >= 1
+    assert rec["spread"][-1] < 0.5  # stature did not change: its direction is the examples'
+
     assert rec["change"] == "pairs"
     assert rec["cross_validation"]["pairs"][0]["rms_mm"] < rec["cross_validation"]["cross_sectional_rms_mm"]
     model = read_model(out)[0]

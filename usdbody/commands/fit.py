@@ -29,13 +29,16 @@ before/after scans of one actor): two correspondence sets with the same body nam
 state A and in state B. E(x) (synthesize, report) still comes from --examples; the change that
 `modify` applies, Δc = S·Δx (PCA coefficients against the measured parameter change), is fitted
 within people (first differences, no intercept: no change asked, no change made), optionally with
-slopes that follow the person's identity coordinates. Parameters the pairs hardly change (SD of
-their change below 0.25 of the examples' SD; stature in weight-change pairs) keep the slopes
-learned across people. Cross-validation over folds of people (--folds) keeps the pairs' change or
-the one learned across people; the summary prints both errors, the choice and the pairs'
-regression statistics (coefficient, SE, t, p per term; F per response). On held-back MakeHuman
-twins, 60 training pairs per sex bring the change to about 0.31 (women) and 0.39 (men) of the
-unchanged error on validation twins (README, Limits of the method). --pairs needs --method person.
+slopes that follow the person's identity coordinates. Only the directions of parameter change
+that the pairs span are learned from them (an RMS change of at least 0.5 of the examples' SDs
+along the direction; in weight-change pairs, fat % and hip/waist moving together); the rest of a
+change (hip/waist alone, stature) keeps the slopes learned across people. Cross-validation over
+folds of people (--folds) keeps the pairs' change or the one learned across people; the summary
+prints both errors, the choice and the pairs' regression statistics (coefficient, SE, t, p per
+term; F per response), and the model asset stores them. On held-back MakeHuman twins, 60 training
+pairs per sex bring the change to about 0.38 (women) and 0.42 (men) of the unchanged error on
+validation twins, against 0.45 and 0.50 without (README, Limits of the method). --pairs needs
+--method person.
 
 --chunk-size N reads, checks, measures and decomposes N bodies at a time and fits the PCA by
 randomised subspace iteration over body vectors spilled to a temporary folder (--scratch), so
@@ -254,7 +257,8 @@ def _pairs_record(model) -> dict | None:
         return None
     r = terms.fit
     return {"n_pairs": cv.n_pairs, "change": model.change_, "identity_rank": terms.k,
-            "learned": [p for p, use in zip(model.parameter_names, cv.learned) if use],
+            "directions": [dict(zip(model.parameter_names, map(float, row))) for row in terms.back],
+            "spread": [float(v) for v in cv.spread],
             "cross_validation": {"folds": cv.folds, "cross_sectional_rms_mm": 1000 * cv.cross_sectional_rms_m,
                                  "pairs": [{"rank": int(k), "rms_mm": 1000 * float(e)}
                                            for k, e in zip(cv.ranks, cv.rms_m)]},
@@ -314,11 +318,11 @@ def pair_lines(model, responses: int = 3) -> list:
     """The pairs' cross-validation, the change kept, and the first-difference regression's statistics."""
     import numpy as np
 
+    from ..method.pairs import MIN_SPREAD
+
     cv, terms = getattr(model, "pair_selection_", None), getattr(model, "pairs_", None)
     if cv is None:
         return []
-    learned = [p for p, use in zip(model.parameter_names, cv.learned) if use]
-    kept = [p for p, use in zip(model.parameter_names, cv.learned) if not use]
     lines = [f"  change of shape on {cv.n_pairs} pairs (the same people in two states), {cv.folds}-fold "
              f"cross-validated over people, RMS vertex error of the predicted change:",
              f"    {'learned across people (examples)':<36} {1000 * cv.cross_sectional_rms_m:7.3f} mm"
@@ -328,14 +332,19 @@ def pair_lines(model, responses: int = 3) -> list:
         lines.append(f"    {f'learned within pairs, rank {k}':<36} {1000 * e:7.3f} mm  "
                      f"{100 * (e / cv.cross_sectional_rms_m - 1):+5.1f} %{mark}")
     r = terms.fit
-    lines.append(f"  pairs' regression (first differences, no intercept; {', '.join(learned)} learned"
-                 + (f", {', '.join(kept)} from the examples" if kept else "") + f"): {r.n_responses} coefficients, "
+    q = terms.basis.shape[1]
+    lines.append(f"  the pairs span {q} of {len(cv.spread)} directions of parameter change (RMS change along each: "
+                 + ", ".join(f"{v:.3f}" for v in cv.spread) + " examples' SDs; learned from "
+                 f"{MIN_SPREAD}); the rest of a change keeps the slopes learned across people:")
+    lines.extend(f"    {name}" for name in r.param_names[:q])
+    lines.append(f"  pairs' regression (first differences, no intercept): {r.n_responses} coefficients, "
                  f"{r.df_resid} residual degrees of freedom, R^2 median {np.median(r.r2):.3f}, "
-                 f"{int(np.sum(r.f_p_value < 0.05))} with F p < 0.05")
+                 f"{int(np.sum(r.f_p_value < 0.05))} with F p < 0.05; largest F:")
     order = np.argsort(-np.nan_to_num(r.f_ratio))[:responses]
     for i in order:
-        terms_text = "; ".join(f"{n} {r.coef[i, j + 1]:.4g} (SE {r.se[i, j + 1]:.2g}, t {r.t[i, j + 1]:.3g}, "
-                               f"p {r.p_values[i, j + 1]:.2g})" for j, n in enumerate(r.param_names))
+        terms_text = "; ".join(f"{n.split(' = ')[0]} {r.coef[i, j + 1]:.4g} (SE {r.se[i, j + 1]:.2g}, "
+                               f"t {r.t[i, j + 1]:.3g}, p {r.p_values[i, j + 1]:.2g})"
+                               for j, n in enumerate(r.param_names))
         lines.append(f"    {r.response_names[i]:<16} F {r.f_ratio[i]:.4g} (p {r.f_p_value[i]:.2g}): {terms_text}")
     lines.append("  model: modify applies the change " + ("learned within the pairs" if model.change_ == "pairs"
                                                          else "learned across people (the pairs' did not do better)"))

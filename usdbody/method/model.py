@@ -17,7 +17,8 @@ from .guards import REFUSE_SDS, check_identifiable, check_targets
 from .pca import DEFAULT_GROUPS, GroupedPCA, PCAGroup
 from .personal import (DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, _linear, cross_validate,
                        fit_person_terms, identity_directions)
-from .pairs import DEFAULT_PAIR_RANKS, PairCV, PairTerms, cross_validate_pairs, fit_pair_terms, learned_columns
+from .pairs import (DEFAULT_PAIR_RANKS, MIN_SPREAD, PairCV, PairTerms, cross_validate_pairs, fit_pair_terms,
+                    pair_basis)
 from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
 from ..types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
@@ -245,13 +246,14 @@ class BodyShapeModel:
                                             fixed if fixed.any() else None)
 
     def fit_pairs(self, template: Template, a_points, b_points, x_a, x_b, ranks=DEFAULT_PAIR_RANKS,
-                  folds: int | None = None, progress: Callable[[str], None] | None = None) -> "BodyShapeModel":
+                  folds: int | None = None, progress: Callable[[str], None] | None = None,
+                  min_spread: float = MIN_SPREAD) -> "BodyShapeModel":
         """Learn the change of shape from the same people in two states (see :mod:`usdbody.method.pairs`).
 
         a_points, b_points : (n, n_vertices, 3) person i in state a and b; x_a, x_b : (n, p) their
         measured parameters in model order. Cross-validation over folds of people (``folds``, default
         the model's) keeps the pairs' change or the cross-sectional one (``change_``); E(x) stays the
-        examples'. Returns self.
+        examples'. min_spread: see :func:`usdbody.method.pairs.pair_basis`. Returns self.
         """
         say = progress or (lambda step: None)
         if self.method_ != "person":
@@ -264,7 +266,7 @@ class BodyShapeModel:
         c_a, c_b = np.atleast_2d(c_a), np.atleast_2d(c_b)
         dx, dc = x_b - x_a, c_b - c_a
         x_ex = np.stack([self.measurements_[p] for p in self.parameters], axis=1)
-        learned = learned_columns(dx, x_ex, self.parameters)
+        basis, back, spread = pair_basis(dx, x_ex, self.parameters, min_spread)
         base = self.person_.slopes_for(np.zeros(self.person_.k))
         metric = vertex_metric(self, template)
         linear = _linear(x_ex, self.coefficients_, self.weights_)
@@ -275,9 +277,9 @@ class BodyShapeModel:
         self.change_ = "cross-sectional"
         cross = np.array([self.delta(c, s, t) for c, s, t in zip(c_a, x_a, x_b)])
         say("cross-validating the pairs")
-        cv = cross_validate_pairs(dx, dc, z, cross, learned, base, metric, ranks, folds or self.folds)
+        cv = cross_validate_pairs(dx, dc, z, cross, basis, back, base, metric, ranks, folds or self.folds, spread)
         k = cv.best if cv.best is not None else cv.ranks[int(np.argmin(cv.rms_m))]
-        self.pairs_ = fit_pair_terms(dx, dc, z[:, :k], learned, base, linear, directions[:k], self.parameters,
+        self.pairs_ = fit_pair_terms(dx, dc, z[:, :k], basis, back, base, linear, directions[:k], self.parameters,
                                      self.pca_.coefficient_names_)
         self.pair_selection_ = cv
         self.change_ = "pairs" if cv.best is not None else "cross-sectional"
@@ -430,6 +432,7 @@ class BodyShapeModel:
             d["pairs/cv/rms_m"] = cv.rms_m
             d["pairs/cv/per_pair"] = cv.per_pair
             d["pairs/cv/settings"] = np.array([cv.cross_sectional_rms_m, cv.folds, cv.n_pairs], dtype=np.float64)
+            d["pairs/cv/spread"] = cv.spread
         c = self.calibration_
         if c is not None:
             d["calibration/constraints"] = np.array([str(x) for x in c.constraints])
@@ -511,7 +514,7 @@ class BodyShapeModel:
             ranks = tuple(int(k) for k in np.asarray(d["pairs/cv/ranks"]).ravel())
             m.pair_selection_ = PairCV(ranks, np.asarray(d["pairs/cv/rms_m"], float).ravel(), cs,
                                        np.asarray(d["pairs/cv/per_pair"], float).reshape(len(ranks) + 1, -1),
-                                       int(folds), m.pairs_.learned, int(n_pairs))
+                                       int(folds), int(n_pairs), np.asarray(d["pairs/cv/spread"], float).ravel())
         if "calibration/constraints" in d:
             cons = parse_constraints([str(x) for x in d["calibration/constraints"]])
             b = np.asarray(d["calibration/bounds"], dtype=np.float64)

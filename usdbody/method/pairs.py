@@ -11,9 +11,14 @@ coordinates z (as in :mod:`usdbody.method.personal`, from the cross-sectional ex
 
     Δc = (B + H z) Δx
 
-Only the parameters that the pairs move enough are learned from them (``learned``); the others
-(in weight-change pairs, stature) keep the cross-sectional slopes, which then enter the pairs'
-regression as a known offset. Whether the pairs' change or the cross-sectional one is kept is
+The pairs are trusted only in the directions of parameter change that they span. In weight-change
+pairs fat % and hip/waist move together and stature hardly at all: the pairs tell what one
+person's weight change does, not what hip/waist alone or stature does. So the changes Δx,
+standardised by the examples' SDs, are split by an eigendecomposition of their second moment; the
+directions along which the pairs vary by at least MIN_SPREAD examples' SDs (RMS) are learned,
+as coordinates t = basisᵀ Δx, and the rest of Δx keeps the cross-sectional slopes, which then
+enter the pairs' regression as a known offset. (Holding or reaching one parameter alone, as
+``modify`` does for the unnamed ones and ``--exact`` for all, moves along the other directions.) Whether the pairs' change or the cross-sectional one is kept is
 decided by cross-validation over folds of people (:func:`cross_validate_pairs`), scored as the
 RMS vertex distance of the predicted change to the true one.
 """
@@ -28,12 +33,12 @@ from ..errors import ParameterError
 from .regression import RegressionFit, _stats
 
 __all__ = ["PairTerms", "PairCV", "fit_first_difference", "fit_pair_terms", "cross_validate_pairs",
-           "learned_columns", "DEFAULT_PAIR_RANKS", "MIN_SPREAD"]
+           "pair_basis", "DEFAULT_PAIR_RANKS", "MIN_SPREAD"]
 
 DEFAULT_PAIR_RANKS = (0, 1, 2)
-# A parameter is learned from the pairs when its change varies over them by at least this share of
-# its SD across the examples: below that its slope would be fitted to measurement noise.
-MIN_SPREAD = 0.25
+# A direction of parameter change is learned from the pairs when they vary along it by at least
+# this many of the examples' SDs (RMS); chosen on validation twins (README).
+MIN_SPREAD = 0.5
 
 
 def fit_first_difference(dx, dy, param_names, response_names) -> RegressionFit:
@@ -82,39 +87,61 @@ def fit_first_difference(dx, dy, param_names, response_names) -> RegressionFit:
 
 
 def pair_design(dx: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """[Δx, Δx ⊗ z]: dx (n, q) learned changes, z (n, k) -> (n, q + q·k)."""
+    """[t, t ⊗ z]: dx (n, q) learned coordinates of the changes, z (n, k) -> (n, q + q·k)."""
     return np.column_stack([dx, (dx[:, :, None] * z[:, None, :]).reshape(len(dx), -1)])
 
 
 def pair_term_names(params, k: int) -> tuple:
-    """Names of pair_design's columns (Δ of each parameter, then its interactions with id0, id1...)."""
-    return tuple(f"d_{p}" for p in params) + tuple(f"d_{p}*id{j}" for p in params for j in range(k))
+    """Names of pair_design's columns (each learned coordinate, then its interactions with id0, id1...)."""
+    return tuple(params) + tuple(f"({p})*id{j}" for p in params for j in range(k))
 
 
-def learned_columns(dx, x_examples, names) -> np.ndarray:
-    """(p,) bool: the parameters whose change over the pairs dx (n, p) has an SD of at least
-    MIN_SPREAD x their SD across the examples x_examples (m, p); ParameterError when none has."""
-    spread = np.std(dx, axis=0) / np.maximum(np.std(x_examples, axis=0), 1e-300)
-    learned = spread >= MIN_SPREAD
-    if not learned.any():
-        raise ParameterError("the pairs change none of the parameters enough to learn from them (change SD / "
-                             "examples' SD: " + ", ".join(f"{p} {s:.3f}" for p, s in zip(names, spread))
-                             + f"; need {MIN_SPREAD})")
-    return learned
+def pair_basis(dx, x_examples, names, min_spread: float = MIN_SPREAD) -> tuple:
+    """The directions of parameter change the pairs span: (basis (p, q), back (q, p), spread (p,)).
+
+    dx (n, p) the pairs' changes; x_examples (m, p). With sd the examples' SDs, the eigenvectors v
+    of the second moment of dx / sd whose RMS (spread, largest first) reaches min_spread give
+    basis = v / sd (t = dx @ basis, the learned coordinates) and back = (v * sd)ᵀ (t @ back: the part
+    of dx they cover). Signs: each direction's largest entry positive. ParameterError when none.
+    """
+    sd = np.std(np.asarray(x_examples, float), axis=0)
+    sd = np.where(sd > 0, sd, 1.0)
+    u = np.asarray(dx, float) / sd
+    w, v = np.linalg.eigh(u.T @ u / len(u))
+    w, v = w[::-1], v[:, ::-1]
+    v = v * np.sign(v[np.argmax(np.abs(v), axis=0), np.arange(v.shape[1])])
+    spread = np.sqrt(np.clip(w, 0.0, None))
+    keep = spread >= min_spread
+    if not keep.any():
+        raise ParameterError("the pairs change the parameters too little to learn from them (largest spread "
+                             f"{spread[0]:.3f} examples' SDs along {_direction(v[:, 0] * sd, names)}; need "
+                             f"{min_spread})")
+    return v[:, keep] / sd[:, None], (v[:, keep] * sd[:, None]).T, spread
+
+
+def _direction(vec, names) -> str:
+    return " ".join(f"{c:+.3g} {n}" for c, n in zip(vec, names))
+
+
+def direction_names(back, names) -> tuple:
+    """Labels of the learned coordinates: 'dir0 = +0.8 fat_percent -0.01 hip_waist_ratio ...' (per unit t)."""
+    return tuple(f"dir{j} = {_direction(row, names)}" for j, row in enumerate(np.asarray(back)))
 
 
 @dataclass(frozen=True, eq=False)
 class PairTerms:
     """A change of shape learned from pairs.
 
-    k : identity rank; learned : (p,) bool; base : (K, p) the cross-sectional slopes (used for the
-    parameters not learned); linear : (p + 1, K) and directions : (k, K) give the identity
-    z = (c − [1, x] @ linear) @ directions.T; fit : the first-difference fit on pair_design
-    (responses: the K PCA coefficients, minus the base slopes' share of the unlearned changes).
+    k : identity rank; basis : (p, q) and back : (q, p) from :func:`pair_basis`; base : (K, p) the
+    cross-sectional slopes (for the part of a change the pairs do not span); linear : (p + 1, K) and
+    directions : (k, K) give the identity z = (c − [1, x] @ linear) @ directions.T; fit : the
+    first-difference fit on pair_design(t, z) (responses: the K PCA coefficients, minus the base
+    slopes' share of the change the pairs do not span).
     """
 
     k: int
-    learned: np.ndarray
+    basis: np.ndarray
+    back: np.ndarray
     base: np.ndarray
     linear: np.ndarray
     directions: np.ndarray
@@ -127,12 +154,11 @@ class PairTerms:
 
     def slopes_for(self, z) -> np.ndarray:
         """(K, p) slopes of a person with identity z (k,)."""
-        q = int(self.learned.sum())
+        q = self.basis.shape[1]
         s = self.fit.slopes
-        own = s[:, :q] + s[:, q:].reshape(len(s), q, self.k) @ np.asarray(z, float)
-        out = self.base.copy()
-        out[:, self.learned] = own
-        return out
+        own = s[:, :q] + s[:, q:].reshape(len(s), q, self.k) @ np.asarray(z, float)  # (K, q) per unit t
+        rest = np.eye(self.basis.shape[0]) - self.basis @ self.back  # Δx -> the part not spanned
+        return own @ self.basis.T + self.base @ rest.T
 
     def delta(self, c_src, x_src, x_trg) -> np.ndarray:
         """(K,) change of coefficients of the body c_src (K,) moved from x_src (p,) to x_trg (p,)."""
@@ -142,7 +168,7 @@ class PairTerms:
     def to_arrays(self, prefix: str) -> dict:
         from .model import _fit_to_arrays
 
-        return {f"{prefix}/k": np.array([self.k]), f"{prefix}/learned": self.learned.astype(np.int64),
+        return {f"{prefix}/k": np.array([self.k]), f"{prefix}/basis": self.basis, f"{prefix}/back": self.back,
                 f"{prefix}/base": self.base, f"{prefix}/linear": self.linear,
                 f"{prefix}/directions": self.directions, **_fit_to_arrays(self.fit, f"{prefix}/fit")}
 
@@ -151,23 +177,30 @@ class PairTerms:
         from .model import _fit_from_arrays
 
         k = int(np.asarray(d[f"{prefix}/k"])[0])
-        learned = np.asarray(d[f"{prefix}/learned"]).astype(bool).ravel()
-        base = np.asarray(d[f"{prefix}/base"], float).reshape(-1, learned.size)
+        back = np.asarray(d[f"{prefix}/back"], float)
+        back = back.reshape(-1, back.shape[-1])
+        basis = np.asarray(d[f"{prefix}/basis"], float).reshape(back.shape[1], back.shape[0])
+        base = np.asarray(d[f"{prefix}/base"], float).reshape(-1, back.shape[1])
         K = base.shape[0]
-        return cls(k, learned, base, np.asarray(d[f"{prefix}/linear"], float).reshape(-1, K),
+        return cls(k, basis, back, base, np.asarray(d[f"{prefix}/linear"], float).reshape(-1, K),
                    np.asarray(d[f"{prefix}/directions"], float).reshape(k, K), _fit_from_arrays(d, f"{prefix}/fit"))
 
 
-def fit_pair_terms(dx, dc, z, learned, base, linear, directions, param_names, response_names) -> PairTerms:
+def _split(dx, basis, back, base) -> tuple:
+    """(t (n, q) learned coordinates, (n, K) the base slopes' change for the part not spanned)."""
+    t = dx @ basis
+    return t, (dx - t @ back) @ base.T
+
+
+def fit_pair_terms(dx, dc, z, basis, back, base, linear, directions, param_names, response_names) -> PairTerms:
     """First-difference fit: dx (n, p) parameter changes, dc (n, K) coefficient changes, z (n, k)
-    the people's identity (from their first state), learned (p,) bool, base (K, p)."""
+    the people's identity (from their first state), basis/back from :func:`pair_basis`, base (K, p)."""
     dx, dc = np.asarray(dx, float), np.asarray(dc, float)
-    learned = np.asarray(learned, bool)
-    y = dc - dx[:, ~learned] @ base[:, ~learned].T
-    names = [p for p, use in zip(param_names, learned) if use]
-    fit = fit_first_difference(pair_design(dx[:, learned], z), y, pair_term_names(names, z.shape[1]), response_names)
-    return PairTerms(int(z.shape[1]), learned, np.asarray(base, float), np.asarray(linear, float),
-                     np.asarray(directions, float), fit)
+    basis, back, base = np.asarray(basis, float), np.asarray(back, float), np.asarray(base, float)
+    t, offset = _split(dx, basis, back, base)
+    fit = fit_first_difference(pair_design(t, z), dc - offset,
+                               pair_term_names(direction_names(back, param_names), z.shape[1]), response_names)
+    return PairTerms(int(z.shape[1]), basis, back, base, np.asarray(linear, float), np.asarray(directions, float), fit)
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,7 +209,7 @@ class PairCV:
 
     ranks (m,) of the pair-learned candidates; rms_m (m,); cross_sectional_rms_m: the model's change
     learned from the examples; per_pair (m + 1, n) squared errors (m², the last row cross-sectional);
-    folds; learned (p,) bool; n_pairs.
+    folds; n_pairs; spread (p,) the pairs' RMS change along each direction (examples' SDs).
     """
 
     ranks: tuple
@@ -184,8 +217,8 @@ class PairCV:
     cross_sectional_rms_m: float
     per_pair: np.ndarray
     folds: int
-    learned: np.ndarray
     n_pairs: int
+    spread: np.ndarray
 
     @property
     def best(self):
@@ -200,30 +233,33 @@ def usable_pair_ranks(n: int, q: int, folds: int, ranks=DEFAULT_PAIR_RANKS) -> t
     return tuple(k for k in sorted(set(int(k) for k in ranks)) if n_train >= q + q * k + 2)
 
 
-def cross_validate_pairs(dx, dc, z, cross_delta, learned, base, metric, ranks=DEFAULT_PAIR_RANKS,
-                         folds: int = 10) -> PairCV:
+def cross_validate_pairs(dx, dc, z, cross_delta, basis, back, base, metric, ranks=DEFAULT_PAIR_RANKS,
+                         folds: int = 10, spread=None) -> PairCV:
     """Pair i in fold i mod folds; each fold refits the pairs' change on the others.
 
     dx (n, p), dc (n, K), z (n, kmax) identity coordinates (columns beyond a rank unused),
     cross_delta (n, K) the cross-sectional model's predicted change (fitted on other people, so it
-    needs no refit), metric (K, K) as in :func:`usdbody.method.model.vertex_metric`.
+    needs no refit), metric (K, K) as in :func:`usdbody.method.model.vertex_metric`; the basis is
+    the one from all pairs (it is the design's coordinates, not fitted to the responses).
     """
     dx, dc, z = np.asarray(dx, float), np.asarray(dc, float), np.asarray(z, float)
     n = len(dx)
     folds = int(min(folds, n))
-    q = int(np.sum(learned))
+    q = basis.shape[1]
     ranks = usable_pair_ranks(n, q, folds, ranks)
     if not ranks:
         raise ParameterError(f"{n} pairs are too few to cross-validate {q} learned parameters in {folds} folds")
-    y = dc - dx[:, ~learned] @ base[:, ~learned].T
+    t, offset = _split(dx, basis, back, base)
+    y = dc - offset
     err = np.zeros((len(ranks) + 1, n))
     for f in range(folds):
         test = np.arange(n) % folds == f
         for i, k in enumerate(ranks):
-            d = pair_design(dx[:, learned], z[:, :k])
+            d = pair_design(t, z[:, :k])
             beta = np.linalg.lstsq(d[~test], y[~test], rcond=None)[0]
             e = (d[test] @ beta - y[test]) @ metric.T
             err[i, test] = np.sum(e**2, axis=1)
     err[-1] = np.sum(((cross_delta - dc) @ metric.T) ** 2, axis=1)
     rms = np.sqrt(np.mean(err, axis=1))
-    return PairCV(ranks, rms[:-1], float(rms[-1]), err, folds, np.asarray(learned, bool), n)
+    return PairCV(ranks, rms[:-1], float(rms[-1]), err, folds, n,
+                  np.full(dx.shape[1], np.nan) if spread is None else np.asarray(spread, float))
