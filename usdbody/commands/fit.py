@@ -335,7 +335,7 @@ def pair_lines(model, responses: int = 3) -> list:
     q = terms.basis.shape[1]
     lines.append(f"  the pairs span {q} of {len(cv.spread)} directions of parameter change (RMS change along each: "
                  + ", ".join(f"{v:.3f}" for v in cv.spread) + " examples' SDs; learned from "
-                 f"{MIN_SPREAD}); the rest of a change keeps the slopes learned across people:")
+                 f"{MIN_SPREAD}); the rest of a change keeps the slopes learned across people. One unit of each:")
     lines.extend(f"    {name}" for name in r.param_names[:q])
     lines.append(f"  pairs' regression (first differences, no intercept): {r.n_responses} coefficients, "
                  f"{r.df_resid} residual degrees of freedom, R^2 median {np.median(r.r2):.3f}, "

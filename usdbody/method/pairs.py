@@ -18,9 +18,11 @@ standardised by the examples' SDs, are split by an eigendecomposition of their s
 directions along which the pairs vary by at least MIN_SPREAD examples' SDs (RMS) are learned,
 as coordinates t = basisᵀ Δx, and the rest of Δx keeps the cross-sectional slopes, which then
 enter the pairs' regression as a known offset. (Holding or reaching one parameter alone, as
-``modify`` does for the unnamed ones and ``--exact`` for all, moves along the other directions.) Whether the pairs' change or the cross-sectional one is kept is
-decided by cross-validation over folds of people (:func:`cross_validate_pairs`), scored as the
-RMS vertex distance of the predicted change to the true one.
+``modify`` does for the unnamed ones and ``--exact`` for all, moves along those other directions;
+a slope fitted to the pairs' little spread there would be mostly noise.) Whether the pairs'
+change or the cross-sectional one is kept is decided by cross-validation over folds of people
+(:func:`cross_validate_pairs`), scored as the RMS vertex distance of the predicted change to the
+true one.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def fit_first_difference(dx, dy, param_names, response_names) -> RegressionFit:
     dx, dy = np.asarray(dx, float), np.asarray(dy, float)
     n, q = dx.shape
     if n < q + 2:
-        raise ParameterError(f"{n} pairs for {q} learned parameters; need at least {q + 2}")
+        raise ParameterError(f"{n} pairs for {q} learned terms; need at least {q + 2}")
     if not (np.isfinite(dx).all() and np.isfinite(dy).all()):
         raise ParameterError("pair changes must be finite")
     # QR of the column-scaled design: the normal equations would square its condition number.
@@ -248,7 +250,7 @@ def cross_validate_pairs(dx, dc, z, cross_delta, basis, back, base, metric, rank
     q = basis.shape[1]
     ranks = usable_pair_ranks(n, q, folds, ranks)
     if not ranks:
-        raise ParameterError(f"{n} pairs are too few to cross-validate {q} learned parameters in {folds} folds")
+        raise ParameterError(f"{n} pairs are too few to cross-validate {q} learned directions in {folds} folds")
     t, offset = _split(dx, basis, back, base)
     y = dc - offset
     err = np.zeros((len(ranks) + 1, n))
