@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
-from .regression import RegressionFit, _stats
+from .regression import RegressionFit, _f_sf, _t_sf
 
 __all__ = ["PairTerms", "PairCV", "fit_first_difference", "fit_pair_terms", "cross_validate_pairs",
            "pair_basis", "DEFAULT_PAIR_RANKS", "MIN_SPREAD"]
@@ -76,15 +76,14 @@ def fit_first_difference(dx, dy, param_names, response_names) -> RegressionFit:
         t = beta.T / se
         f_ratio = (np.sum((dx @ beta) ** 2, axis=0) / q) / scale
         r2 = 1.0 - rss / np.sum(dy**2, axis=0)
-    st = _stats()
     nan = np.full((dy.shape[1], 1), np.nan)
     cov = np.zeros((q + 1, q + 1))
     cov[1:, 1:] = gi
     return RegressionFit(
         param_names=tuple(param_names), response_names=tuple(response_names),
         coef=np.column_stack([np.zeros(dy.shape[1]), beta.T]), se=np.hstack([nan, se]), t=np.hstack([nan, t]),
-        p_values=np.hstack([nan, 2.0 * st.t.sf(np.abs(t), df)]), f_ratio=f_ratio,
-        f_p_value=st.f.sf(f_ratio, q, df), r2=r2, scale=scale, cov_unscaled=cov, n=n, df_resid=df,
+        p_values=np.hstack([nan, 2.0 * _t_sf(np.abs(t), df)]), f_ratio=f_ratio,
+        f_p_value=_f_sf(f_ratio, q, df), r2=r2, scale=scale, cov_unscaled=cov, n=n, df_resid=df,
         weights=np.ones(n), x_mean=np.zeros(q), pruned=np.zeros((dy.shape[1], q), bool))
 
 
