@@ -192,6 +192,21 @@ def test_fit_pairs_cli_reports_and_modify_keeps_identity(bodies, tmp_path, capsy
     exact = mod.variant("heavy", mod.source + np.array([5.0, 0.0, 0.0]), exact=True)
     assert np.all(np.abs(exact.measured - exact.target) <= mod.tolerances(exact.target))
 
+    # The report carries the pairs' terms: every coefficient and p-value of the stored fit.
+    import csv
+
+    rep = tmp_path / "report"
+    assert main(["report", str(out), "--no-plots", "--out", str(rep)]) == 0
+    text = (rep / "report.md").read_text()
+    assert "## The change learned from pairs" in text and "pairs_regression.csv" in text
+    rows = list(csv.reader((rep / "pairs_regression.csv").open()))
+    fit = model.pairs_.fit
+    assert len(rows) == 1 + len(fit.response_names)
+    first = fit.param_names[0]
+    col, pcol = rows[0].index(first), rows[0].index(f"{first}_p")
+    assert np.allclose([float(r[col]) for r in rows[1:]], fit.coef[:, 1], rtol=1e-12, atol=0)
+    assert np.allclose([float(r[pcol]) for r in rows[1:]], fit.p_values[:, 1], rtol=1e-12, atol=0)
+
 
 def test_mismatched_or_misused_pairs_are_refused_in_one_line(bodies, tmp_path, capsys):
     template, sub = bodies

@@ -13,6 +13,9 @@ DESCRIPTION = """Describe a model asset from `usdbody fit` in the folder DIR (cr
   coefficients.csv  name, one column <group>:<index> per PCA component
   regression.csv    one row per component: group, component, n, r2, f_ratio, f_p_value,
                     intercept, intercept_se, then <param>, <param>_se, <param>_t, <param>_p
+  person_regression.csv  the same for the person model's terms (parameters, identity
+                    coordinates, interactions), when the model has them
+  pairs_regression.csv   the same for the change learned from pairs (fit --pairs)
   fig_component_<param>.png  the component with the largest partial F for the parameter,
                     against it, with the weighted regression line and one residual (Figs. 2-3)
   fig_calibration.png        stature against fat % before and after calibration

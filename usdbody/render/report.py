@@ -187,6 +187,43 @@ def person_markdown(model) -> list:
     return lines
 
 
+def pairs_regression_table(model) -> tuple:
+    """(header, rows) like regression_table for the change learned from pairs (``fit --pairs``),
+    None without pairs. Terms: the learned coordinates of a parameter change and their
+    interactions with the identity coordinates; no intercept (its columns are 0 and NaN)."""
+    if getattr(model, "pairs_", None) is None:
+        return None
+    return _fit_table(model.pairs_.fit)
+
+
+def pairs_markdown(model) -> list:
+    """Markdown lines on the change learned from pairs: which change modify uses and the
+    cross-validation over people behind the choice; [] for a model fitted without pairs."""
+    cv = getattr(model, "pair_selection_", None)
+    if getattr(model, "pairs_", None) is None or cv is None:
+        return []
+    used = model.change_ == "pairs"
+    lines = ["", "## The change learned from pairs", "",
+             f"`fit --pairs` gave {cv.n_pairs} people in two states. {cv.folds}-fold cross-validated (over people) "
+             "RMS vertex error of each candidate's predicted change of one person against the true change; "
+             + ("`modify` uses the pairs' change." if used else
+                "`modify` keeps the change learned across people, which cross-validated better."), ""]
+    best = cv.best
+    rows = [["learned across people (examples)", f"{1000 * cv.cross_sectional_rms_m:.3f}", "",
+             "" if used else "yes"]]
+    for k, e in zip(cv.ranks, cv.rms_m):
+        rows.append([f"pairs, rank {k}", f"{1000 * e:.3f}",
+                     f"{100 * (e / cv.cross_sectional_rms_m - 1):+.1f} %", "yes" if used and best == k else ""])
+    lines.append(markdown_table(["change", "CV error (mm)", "vs across people", "kept"], rows,
+                                [False, True, True, False]))
+    r = model.pairs_.fit
+    lines += ["", f"The kept fit has {r.n_params} terms on {r.n} pairs ({r.df_resid} residual d.o.f.); "
+              f"{int((r.p_values[:, 1:] < SIGNIFICANCE).sum())} of its {r.p_values[:, 1:].size} slopes have "
+              f"p < {SIGNIFICANCE:g} (`pairs_regression.csv`: every term's coefficient, standard error, t and p, "
+              "and each component's F and R²)."]
+    return lines
+
+
 def significant_terms(model, kinds, alpha: float = SIGNIFICANCE, top: int = TOP_TERMS) -> tuple:
     """The slopes with p < alpha of components whose group is of one of ``kinds``, by p then name.
 
@@ -316,6 +353,9 @@ FILE_DESCRIPTIONS = {
                              "coordinates id<j> and interactions <param>*id<j>. Slopes held at 0 (joints on fat "
                              "% and hip/waist) are 0 in the coefficient column; their standard error, t and p are "
                              "those of the unrestricted fit.",
+    "pairs_regression.csv": "The change learned from pairs (`fit --pairs`), laid out like regression.csv: "
+                            "the learned coordinates of a parameter change and their interactions with the "
+                            "identity coordinates, fitted on the same people's changes without intercept.",
 }
 
 
@@ -334,6 +374,9 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
     if model.person_ is not None:
         write_csv(out_dir / "person_regression.csv", *person_regression_table(model))
         tables.append("person_regression.csv")
+    if getattr(model, "pairs_", None) is not None:
+        write_csv(out_dir / "pairs_regression.csv", *pairs_regression_table(model))
+        tables.append("pairs_regression.csv")
     from .plots import figure_names, write_figures
 
     if plots:
@@ -346,6 +389,7 @@ def write_model_report(model, out_dir, model_label: str, plots: bool = True) -> 
               f"{model.regression_.df_resid} d.o.f.), which for a one-parameter regression, as in the paper, is "
               "the regression's F-ratio; R² is that of the component's fit on all parameters."]
     lines += person_markdown(model)
+    lines += pairs_markdown(model)
     lines += ["", "## Figures", ""]
     for name, text in figures:
         lines += [f"![{name}]({name})", "", f"`{name}`: {text}", ""]
