@@ -71,11 +71,17 @@ MESH_OPTIONS = Hints("--mesh-scale", "--mesh-up")
 IMPORT_OPTIONS = Hints("--scale", "--up")
 
 
+def _column_means(p: np.ndarray) -> np.ndarray:
+    """(3,) means of the columns of p (n, 3). Reducing a contiguous copy of each column is ~20x faster
+    than reducing along axis 0 of (n, 3), which guarding a 1,000-body fit did 2,000 times."""
+    return np.ascontiguousarray(p.T).mean(axis=1)
+
+
 def best_rotation(reference, points) -> np.ndarray:
     """The rotation R (3, 3), row-vector convention, that best maps centred ``reference`` onto centred
     ``points`` (Kabsch, no reflection). reference, points : (n, 3) in correspondence."""
-    a = reference - reference.mean(axis=0)
-    b = points - points.mean(axis=0)
+    a = reference - _column_means(reference)
+    b = points - _column_means(points)
     u, _, vt = np.linalg.svd(a.T @ b)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
     return u @ np.diag([1.0, 1.0, d]) @ vt
@@ -92,10 +98,11 @@ def geometry_problem(points, hints: Hints = USD_INPUT, reference=None) -> str | 
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 4:
         return f"has points of shape {p.shape}, expected (n_vertices >= 4, 3)"
-    bad = ~np.isfinite(p).all(axis=1)
-    if bad.any():
+    if not np.isfinite(p).all():
+        bad = ~np.isfinite(p).all(axis=1)
         return f"vertex {int(np.argmax(bad))} has a non-finite coordinate"
-    extent = np.ptp(p, axis=0)
+    cols = np.ascontiguousarray(p.T)  # see _column_means
+    extent = cols.max(axis=1) - cols.min(axis=1)
     longest = int(np.argmax(extent))
     if longest != 1 and extent[longest] > UP_AXIS_SLACK * extent[1]:
         return (f"its longest extent is {extent[longest]:.3g} along {_AXES[longest]}, its height along Y "
