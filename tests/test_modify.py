@@ -177,3 +177,18 @@ def test_out_of_range_target_warns_and_extrapolation_can_be_forced(female_model_
     out2 = tmp_path / "x.usdc"
     assert main(["modify", str(female_model_path), EXAMPLES, "--body", "female_001", "--allow-extrapolation",
                  "--variant", f"a:fat_percent={far}", "--out", str(out2)]) == 0
+
+
+def test_modify_imports_no_scipy(female_model_path, tmp_path):
+    """A modify process loads no scipy module: importing any costs more than the modification
+    (benchmarks/bench_modify.py)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom usdbody.cli import main\n"
+            f"rc = main(['modify', {str(female_model_path)!r}, {str(SAMPLE / 'examples_female.usdc')!r}, "
+            f"'--body', 'female_007', '--variant', 'heavy:fat_percent=35', '--exact', "
+            f"'--out', {str(tmp_path / 'out.usdc')!r}])\n"
+            "print(rc, [m for m in sys.modules if m.split('.')[0] == 'scipy'])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines()[-1] == "0 []", out.stdout
