@@ -130,6 +130,10 @@ def guarded(fn):
 
     from threadpoolctl import threadpool_limits
 
+    # threadpoolctl limits the BLAS libraries loaded so far; a job that loads scipy's (register)
+    # on a farm worker started without these variables would run it threaded, and threaded
+    # OpenBLAS sums in an order that depends on the thread count (as usdbody.cli does).
+    os.environ.update({k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
     t0 = time.perf_counter()
     try:
         with threadpool_limits(limits=1), warnings.catch_warnings():
