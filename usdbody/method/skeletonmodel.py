@@ -56,10 +56,24 @@ class LinearSkeletonModel:
 
     # ------------------------------------------------------------------ products
 
+    def _through(self, name: str, x: np.ndarray, width: int) -> np.ndarray:
+        """A batch x (b, rows, 3) through the sparse matrix ``name``: -> (b, width, 3)."""
+        b = x.shape[0]
+        return (self._sparse[name] @ x.reshape(b, -1).T).T.reshape(b, width, 3)
+
+    def _joint_sums(self, per_influence) -> np.ndarray:
+        """(m, 3): the rows of ``per_influence(i)`` (n, 3), summed into joint ``idx[v, i]``."""
+        out = np.zeros((self.m, 3))
+        for i in range(self.k_inf):
+            vals = per_influence(i)
+            for c in range(3):
+                out[:, c] += np.bincount(self.idx[:, i], vals[:, c], self.m)
+        return out
+
     def skin_t(self, t: np.ndarray) -> np.ndarray:
         """``A_T T``: t (b, m, 3) -> (b, n, 3)."""
         if t.shape[0] >= SPARSE_FROM:
-            return (self._sparse["a_t"] @ t.reshape(t.shape[0], -1).T).T.reshape(-1, self.n, 3)
+            return self._through("a_t", t, self.n)
         out = np.zeros((t.shape[0], self.n, 3))
         for i in range(self.k_inf):
             out += self.w[:, i, None] * t[:, self.idx[:, i]]
@@ -69,9 +83,7 @@ class LinearSkeletonModel:
         """``b0 + A [T; s]``: t, s (b, m, 3) -> skeleton-space points (b, n, 3)."""
         b = t.shape[0]
         if b >= SPARSE_FROM:
-            sp = self._sparse
-            return (self.b0 + (sp["a_t"] @ t.reshape(b, -1).T).T.reshape(b, self.n, 3)
-                    + (sp["a_s"] @ s.reshape(b, -1).T).T.reshape(b, self.n, 3))
+            return self.b0 + self._through("a_t", t, self.n) + self._through("a_s", s, self.n)
         out = np.empty((b, self.n, 3))
         for i in range(b):
             x = np.concatenate([t[i], s[i]], axis=1).ravel()  # (6m,)
@@ -82,26 +94,16 @@ class LinearSkeletonModel:
     def at_r(self, r: np.ndarray) -> np.ndarray:
         """``A_T^T r``: r (b, n, 3) -> (b, m, 3)."""
         if r.shape[0] >= SPARSE_FROM:
-            return (self._sparse["a_t_T"] @ r.reshape(r.shape[0], -1).T).T.reshape(-1, self.m, 3)
-        out = np.zeros((r.shape[0], self.m, 3))
-        for b in range(r.shape[0]):
-            for i in range(self.k_inf):
-                wr = self.w[:, i, None] * r[b]
-                for c in range(3):
-                    out[b, :, c] += np.bincount(self.idx[:, i], wr[:, c], self.m)
-        return out
+            return self._through("a_t_T", r, self.m)
+        return np.stack([self._joint_sums(lambda i: self.w[:, i, None] * rb) for rb in r])
 
     def as_r(self, r: np.ndarray) -> np.ndarray:
         """``A_s^T r``: r (b, n, 3) -> (b, m, 3)."""
         if r.shape[0] >= SPARSE_FROM:
-            return (self._sparse["a_s_T"] @ r.reshape(r.shape[0], -1).T).T.reshape(-1, self.m, 3)
-        out = np.zeros((r.shape[0], self.m, 3))
-        for b in range(r.shape[0]):
-            for i in range(self.k_inf):
-                for k in range(3):
-                    val = np.einsum("vc,vc->v", self.g[i, k], r[b])
-                    out[b, :, k] += np.bincount(self.idx[:, i], val, self.m)
-        return out
+            return self._through("a_s_T", r, self.m)
+        return np.stack([self._joint_sums(lambda i: np.stack([np.einsum("vc,vc->v", self.g[i, k], rb)
+                                                               for k in range(3)], axis=1))
+                         for rb in r])
 
     def joints(self, qs: np.ndarray) -> np.ndarray:
         """The regressor's joints of skeleton-space bodies: qs (b, n, 3) -> (b, m, 3)."""
