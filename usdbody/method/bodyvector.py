@@ -109,8 +109,8 @@ def _check_points(template: Template, points, what: str = "body") -> np.ndarray:
             f"{what} has {q.shape[-2]} vertices but template {template.name!r} has {n}:"
             " bodies must be in correspondence with the template (same vertices, same order)"
         )
-    finite = np.isfinite(q).all(axis=-1)
-    if not finite.all():
+    if not np.isfinite(q).all():  # one flat pass; the per-vertex form only to name the culprit
+        finite = np.isfinite(q).all(axis=-1)
         bad = np.argwhere(~finite)
         where = f"vertex {bad[0][-1]}" + (f" of body {bad[0][0]}" if q.ndim == 3 else "")
         raise InputError(f"{what} points contain {len(bad)} non-finite (NaN/inf) vertices, first at {where}")
@@ -127,6 +127,9 @@ def bind_axes(rig: Rig) -> np.ndarray:
     nearest rotation (polar decomposition) to the rows 0..2 of ``bind_transforms[j]``,
     so any scale or shear in the bind matrices is ignored.
     """
+    hit = _AXES.get(rig)
+    if hit is not None:
+        return hit
     b = rig.bind_transforms[:, :3, :3]
     u, _, vt = np.linalg.svd(b)
     r = u @ vt
@@ -136,7 +139,12 @@ def bind_axes(rig: Rig) -> np.ndarray:
         u = u.copy()
         u[flip, :, -1] *= -1
         r = u @ vt
+    r.setflags(write=False)
+    _AXES[rig] = r  # a Rig is frozen; every variant of a body rebinds with its rig's axes
     return r
+
+
+_AXES: "weakref.WeakKeyDictionary[Rig, np.ndarray]" = weakref.WeakKeyDictionary()
 
 
 def _to_skel(template: Template, points: np.ndarray) -> np.ndarray:

@@ -50,7 +50,7 @@ class Shape:
 
     points : (n_vertices, 3) float64 rest shape in the dress pose
     joints : (n_joints, 3) float64 joint centres (c_j + T'_j)
-    body_vector : BodyVectors
+    body_vector : BodyVectors, or None where it was not computed (the modifier's fast decode)
     """
 
     points: np.ndarray

@@ -9,8 +9,9 @@ import numpy as np
 
 from .anthropometry import measure
 from .bodyvector import rebind
+from .decoder import point_maps
 from ..errors import ComputationError, ParameterError
-from .model import BodyShapeModel
+from .model import BodyShapeModel, Shape
 from ..types import Template
 
 TOLERANCES = {"fat_percent": 0.2, "hip_waist_ratio": 0.002, "stature_cm": 0.2}
@@ -91,7 +92,8 @@ def hold_ground(shape, ground: float):
         return shape
     up = np.array([0.0, dy, 0.0])
     bv = shape.body_vector
-    bv = type(bv)(translations=bv.translations + up, scales=bv.scales, displacements=bv.displacements)
+    if bv is not None:
+        bv = type(bv)(translations=bv.translations + up, scales=bv.scales, displacements=bv.displacements)
     return type(shape)(shape.points + up, shape.joints + up, bv)
 
 
@@ -119,6 +121,10 @@ class BodyModifier:
                                  f"(their fat % uses the {model_sexes[0]} Hodgdon equation); fit a {sex} model")
         self.model, self.template, self.rigged, self.sex = model, template, rigged, sex
         self.coefficients, self.residual = model.encode(template, rigged.points)
+        # Every variant and --exact step decodes this person: decoding is one linear map from the
+        # change of coefficients, starting from the body itself (so no change gives it back exactly).
+        self._maps = point_maps(model.pca_, template)
+        self._joints = model.decode(template, self.coefficients, self.residual).joints
         if source is None or isinstance(source, dict):
             measured = measure_params(model, template, rigged.points, sex)
             self.source = model.parameter_vector(source or {}, base=measured, what="--source")
@@ -127,12 +133,14 @@ class BodyModifier:
 
     def step_for(self, requested: np.ndarray):
         """The model's own step to the request (p,): the Shape the blend-shape sliders give, before
-        the ground contact is held."""
+        the ground contact is held. Equal to ``model.modify_encoded`` to rounding; its
+        ``body_vector`` is None (nothing downstream of the modifier needs it)."""
         with np.errstate(over="ignore", invalid="ignore"):
-            shape = self.model.modify_encoded(self.template, self.coefficients, self.residual, self.source, requested)
-        if not np.isfinite(shape.points).all():
+            dc = self.model.delta(self.coefficients, self.source, requested)
+            points, joints = self._maps.moved(self.rigged.points, self._joints, dc)
+        if not (np.isfinite(points).all() and np.isfinite(joints).all()):
             raise ParameterError(f"targets {np.asarray(requested).tolist()} give a body with non-finite points")
-        return shape
+        return Shape(points, joints, None)
 
     def shape_for(self, requested: np.ndarray):
         """The modified Shape for the model request (p,), standing where the body stands."""

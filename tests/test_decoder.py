@@ -1,0 +1,82 @@
+"""The modifier's folded decode (usdbody.method.decoder) against the PCA decode and the skinning it folds."""
+
+import numpy as np
+import pytest
+
+from test_bodyvector import _rotation, synthetic_template
+from usdbody.method import bodyvector as bvm
+from usdbody.method.decoder import build_point_maps, point_maps
+from usdbody.method.pca import GroupedPCA, PCAGroup
+
+
+def _decode(pca, template, coefficients, residual):
+    """The reference: PCA inverse transform, then the template skinned with J plus D."""
+    bv = pca.inverse_transform(pca.unstack_coefficients(coefficients), residual)
+    return bvm.reconstruct(template, bv), template.rig.bind_positions + bv.translations
+
+
+GROUPINGS = {
+    "per axis": None,
+    # axis=None groups interleave x, y, z in one PCA: their components move every coordinate
+    "whole parts": (PCAGroup("t", "translations", None), PCAGroup("s", "scales", None),
+                    PCAGroup("d", "displacements", None)),
+}
+
+
+@pytest.mark.parametrize("regressor", [False, True])
+@pytest.mark.parametrize("grouping", list(GROUPINGS))
+@pytest.mark.parametrize("geom_bind", [False, True])
+def test_maps_equal_the_pca_decode_and_skinning(regressor, grouping, geom_bind):
+    tpl = synthetic_template(seed=3, n=900, regressor=regressor)
+    if geom_bind:
+        g = np.eye(4)
+        g[:3, :3] = _rotation(np.random.default_rng(5)) * 1.3
+        g[3, :3] = [0.05, -0.2, 0.4]
+        tpl = tpl.replace(geom_bind_transform=g)
+    rng = np.random.default_rng(11)
+    bodies = tpl.points + rng.normal(scale=0.02, size=(30,) + tpl.points.shape)
+    groups = GROUPINGS[grouping]
+    pca = (GroupedPCA(variance=0.95) if groups is None else GroupedPCA(groups=groups, variance=0.95))
+    pca.fit(bvm.decompose(tpl, bodies))
+    maps = build_point_maps(pca, tpl)
+    body = tpl.points + rng.normal(scale=0.02, size=tpl.points.shape)
+    coeffs, residual = pca.transform(bvm.decompose(tpl, body))
+    c = pca.stack_coefficients(coeffs)
+    points0, joints0 = _decode(pca, tpl, c, residual)
+    assert np.abs(points0 - body).max() < 1e-9  # the decode of the body's own coefficients is the body
+    for scale in (0.0, 0.3, 3.0):
+        dc = scale * rng.normal(size=c.size)
+        want_points, want_joints = _decode(pca, tpl, c + dc, residual)
+        points, joints = maps.moved(body, joints0, dc)
+        assert np.abs(points - want_points).max() < 1e-9
+        assert np.abs(joints - want_joints).max() < 1e-12
+    # with no change, the body itself comes back exactly
+    same, _ = maps.moved(body, joints0, np.zeros(c.size))
+    assert np.array_equal(same, body)
+
+
+def test_maps_are_cached_per_pca_and_template():
+    tpl = synthetic_template(seed=4, n=600)
+    rng = np.random.default_rng(2)
+    bodies = tpl.points + rng.normal(scale=0.02, size=(12,) + tpl.points.shape)
+    pca = GroupedPCA(variance=0.9).fit(bvm.decompose(tpl, bodies))
+    other = GroupedPCA(variance=0.9).fit(bvm.decompose(tpl, bodies[::-1]))
+    assert point_maps(pca, tpl) is point_maps(pca, tpl)
+    assert point_maps(other, tpl) is not point_maps(pca, tpl)
+
+
+def test_modifier_steps_equal_the_models_own_modify(sample_template, female_set, female_model):
+    from usdbody.commands.rig import rig_loaded
+    from usdbody.method.modifier import BodyModifier
+    from usdbody.usdio.bodies import LoadedBody
+
+    i = female_set.names.index("female_007")
+    rigged = rig_loaded(sample_template, LoadedBody("female_007", "female", female_set.points[i]))
+    mod = BodyModifier(female_model, sample_template, rigged, "female")
+    assert np.array_equal(mod.step_for(mod.source).points, rigged.points)
+    for change in ({"fat_percent": 6.0}, {"hip_waist_ratio": -0.05}, {"stature_cm": 8.0}):
+        target = mod.source + np.array([change.get(p, 0.0) for p in female_model.parameter_names])
+        want = female_model.modify_encoded(sample_template, mod.coefficients, mod.residual, mod.source, target)
+        got = mod.step_for(target)
+        assert np.abs(got.points - want.points).max() < 1e-12
+        assert np.abs(got.joints - want.joints).max() < 1e-12
