@@ -124,6 +124,44 @@ def test_json_manifest_and_model_sent_once(tmp_path, female_model_path, client, 
     assert len(calls) <= 2  # the client's plan and broadcast, never once per job
 
 
+def test_a_later_batch_reuses_the_workers_first_copy_of_the_model(tmp_path, female_model_path, client, capsys,
+                                                                  monkeypatch):
+    """Each batch reads and sends the model afresh; a worker that has the same bytes' model already
+    keeps that object (and the caches built on it), and the outputs do not change."""
+    from usdbody.bulk import batch as batch_mod
+    from usdbody.bulk import cache
+
+    loaded = []  # what the client read and sent, batch by batch
+    real = batch_mod.load_shared
+    monkeypatch.setattr(batch_mod, "load_shared", lambda models: loaded.append(real(models)) or loaded[-1])
+    monkeypatch.setattr(cache, "_INTERNED", {})
+    rows = [{"command": "modify", "model": str(female_model_path), "body": str(SAMPLE / "examples_female.usdc"),
+             "name": f"female_0{i:02d}", "variants": f"v:fat_percent={24 + i}"} for i in range(3)]
+    manifest = _manifest(tmp_path / "jobs.csv", rows)
+    outs, kept = [], []
+    for k in range(2):
+        rc, doc = _batch([str(manifest), "--out", str(tmp_path / f"o{k}")], client, capsys)
+        assert rc == 0 and doc["ok"] == 3
+        outs.append([_unstamped(tmp_path / f"o{k}" / f"female_0{i:02d}.usdc") for i in range(3)])
+        assert len(cache._INTERNED) == 1
+        kept.append(next(iter(cache._INTERNED.values())))
+    first, second = (next(iter(shared.values())) for shared in loaded)
+    assert second[1] is not first[1]  # the second batch read and sent a new template object ...
+    assert kept[1] is kept[0] and kept[0][1] is first[1]  # ... and the workers kept the first
+    assert outs[0] == outs[1]
+
+
+def test_interned_keeps_the_first_object_of_a_few_ids():
+    from usdbody.bulk.cache import _INTERNED, interned
+
+    first, again = object(), object()
+    assert interned("test-a", first) is first and interned("test-a", again) is first
+    for k in range(4):
+        interned(f"test-other-{k}", object())
+    assert interned("test-a", again) is again  # the oldest id went first
+    assert len(_INTERNED) <= 4
+
+
 def test_register_rows(tmp_path, client, capsys):
     from usdbody.usdio import examples as examples_io
 

@@ -6,14 +6,14 @@ import json
 import os
 from pathlib import Path
 
-from .manifest import Job, job_of, provenance, read_rows
+from .manifest import Job, file_digest, job_of, provenance, read_rows
 
 
 def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tuple:
     """(jobs, models, skipped): every manifest row as a Job (error set when it cannot run, digest
     when it can); models maps a model key to (model path, template path, read_model's result or
-    None) for the broadcast, so the model is read once; skipped holds the rows whose outputs are
-    finished, under --resume."""
+    None, content id: the digests of the model's and template's bytes) for the broadcast, so the
+    model is read once; skipped holds the rows whose outputs are finished, under --resume."""
     from ..usdio.model import read_model
 
     out_dir = Path(out_dir)
@@ -46,8 +46,10 @@ def plan(manifest, out_dir, resume: bool = False, suffix: str = ".usdc") -> tupl
         except Exception as exc:  # noqa: BLE001 - reported as the row's failure
             j.error = str(exc)
             continue
-        models.setdefault((os.path.abspath(j.model), j.template and os.path.abspath(j.template)),
-                          (j.model, j.template, refs.get(j.model)))
+        key = (os.path.abspath(j.model), j.template and os.path.abspath(j.template))
+        if key not in models:
+            content = file_digest(j.model, digests) + (file_digest(str(template), digests) if template else "")
+            models[key] = (j.model, j.template, refs.get(j.model), content)
     skipped = set()
     if resume:
         from ..usdio.provenance import read_stamp
@@ -64,7 +66,7 @@ def load_shared(models: dict) -> dict:
     """{key: (model, template, template path)} read once on the client, to broadcast."""
     from ..commands.modify import load_model_and_template
 
-    return {k: load_model_and_template(m, t, read) for k, (m, t, read) in models.items()}
+    return {k: load_model_and_template(m, t, read) for k, (m, t, read, _) in models.items()}
 
 
 def _key(job: Job):
@@ -131,7 +133,8 @@ def run_batch(manifest, out_dir, client, resume: bool = False, progress=None, su
         import contextlib
 
         with (client() if callable(client) else contextlib.nullcontext(client)) as c:
-            results = run_jobs(c, run_job, payload, {keys[k]: v for k, v in shared.items()}, progress, "batch")
+            results = run_jobs(c, run_job, payload, {keys[k]: v for k, v in shared.items()}, progress, "batch",
+                               content={keys[k]: models[k][3] for k in shared})
     by_row = {p["row"]: r for p, r in zip(payload, results)}
     summary = []
     for j in jobs:

@@ -30,6 +30,26 @@ def preloaded(model_path, template_path, loaded):
         _local.entry = old
 
 
+_INTERNED: dict = {}
+
+
+def interned(content_id: str, obj):
+    """The first object this process received under ``content_id`` (the same model and template
+    bytes), else ``obj``, kept for the next time. Later batches then reuse the caches keyed on that
+    object's arrays instead of rebuilding them on a fresh copy. A few ids are kept (a farm worker
+    lives across many batches)."""
+    with _LOCK:
+        hit = _INTERNED.get(content_id)
+        if hit is None:
+            if len(_INTERNED) >= 4:
+                _INTERNED.pop(next(iter(_INTERNED)))
+            hit = _INTERNED[content_id] = obj
+        return hit
+
+
+_LOCK = threading.Lock()
+
+
 def lookup(model_path, template_path):
     """The preloaded (model, template, template path) for these paths in this thread, else None."""
     entry = getattr(_local, "entry", None)

@@ -96,18 +96,25 @@ def slow_settings() -> list:
     return found
 
 
-def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc: str = "jobs") -> list:
-    """Submit ``fn(job, shared_future)`` per job; returns results in job order.
+def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc: str = "jobs",
+             content: dict | None = None) -> list:
+    """Submit ``fn(job, shared_object)`` per job; returns results in job order.
 
     shared : {key: object} sent to every worker once (broadcast); job["shared"] names its key.
+    content : optional {key: content id} (a digest of the bytes the object was read from). A worker
+        that received an object with the same id in an earlier batch keeps using that one, so the
+        caches built on it (skinning model, measuring bands, decoder maps) survive from batch to batch.
     """
     from tqdm import tqdm
 
     distributed = require_dask()
     futures_of = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
-    futures = [client.submit(fn, job, futures_of.get(job.get("shared")), key=f"usdbody-{desc}-{i}-{time.time_ns()}",
-                             pure=False, retries=0)
-               for i, job in enumerate(jobs)]
+    content = content or {}
+    # One map, not a submit per job: the scheduler gets the whole graph in one message.
+    stamp = time.time_ns()
+    futures = client.map(_call, [fn] * len(jobs), jobs, [futures_of.get(j.get("shared")) for j in jobs],
+                         [content.get(j.get("shared")) for j in jobs],
+                         key=[f"usdbody-{desc}-{i}-{stamp}" for i in range(len(jobs))], pure=False, retries=0)
     index = {f.key: i for i, f in enumerate(futures)}
     results = [None] * len(jobs)
     enabled = sys.stderr.isatty() if progress is None else progress
@@ -122,6 +129,14 @@ def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc:
             results[i] = result
             bar.update(1)
     return results
+
+
+def _call(fn, job, shared, content_id):
+    """Worker side of :func:`run_jobs`: ``fn(job, shared)``, with the worker's first copy of
+    ``shared`` when it has seen the same content before."""
+    from .cache import interned
+
+    return fn(job, shared if content_id is None else interned(content_id, shared))
 
 
 def guarded(fn):
