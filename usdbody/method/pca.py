@@ -152,16 +152,21 @@ def _orient(components: np.ndarray) -> np.ndarray:
 _NULL = 1e-6
 
 
-def _principal_axes(scaled: np.ndarray) -> tuple:
+def _principal_axes(scaled: np.ndarray, count=None) -> tuple:
     """Singular values and orthonormal right singular vectors of the centred data.
 
-    scaled : (n, f) -> (singular (r,) decreasing, axes (r, f)), r the numerical rank.
+    scaled : (n, f) ; count : None, or a function of the singular values (r,) giving how many
+    leading axes are wanted -> (singular (r,) decreasing, axes (k, f)), r the numerical rank and
+    k = count(singular) (r without count).
     For f > n it eigen-decomposes the n x n Gram matrix ``X Xᵀ`` (one matrix
-    product and a 60 x 60 eigh) instead of LAPACK's SVD of the wide matrix,
+    product and an n x n eigh) instead of LAPACK's SVD of the wide matrix,
     which is 10x slower and much worse still when BLAS threads compete.  The
     eigenvalues carry an absolute error of about ε·s₁², so relative accuracy of
     a component's variance is ε·(s₁/s)²; a Cholesky QR pass makes the axes
-    orthonormal to round-off.
+    orthonormal to round-off. Only the k wanted axes are formed: with 1,000 bodies and 13,380
+    displacement features, forming all r would cost three more products the size of the Gram
+    matrix's. Cholesky QR orthonormalises row i against the rows before it only, so the k leading
+    axes are those of the full pass.
     """
     import scipy.linalg  # on first use: fitting needs it, modify does not
     n, f = scaled.shape
@@ -175,9 +180,10 @@ def _principal_axes(scaled: np.ndarray) -> tuple:
         return singular[:0], np.zeros((0, f))
     rank = int(np.sum(singular > _NULL * singular[0]))
     singular = singular[:rank]
+    k = rank if count is None else min(int(count(singular)), rank)
     if f <= n:
-        return singular, axes[:rank]
-    axes = (evecs[:, :rank].T @ scaled) / singular[:, None]
+        return singular, axes[:k]
+    axes = (evecs[:, :k].T @ scaled) / singular[:k, None]
     chol = np.linalg.cholesky(axes @ axes.T)
     return singular, scipy.linalg.solve_triangular(chol, axes, lower=True)
 
@@ -280,14 +286,19 @@ class GroupedPCA:
         n = x.shape[0]
         mean = w @ x / n
         scaled = np.sqrt(w)[:, None] * (x - mean)
-        # Economy decomposition of the (n, f) data matrix: n² f work, no f x f covariance.
-        singular, axes = _principal_axes(scaled)
-        var = singular**2 / (n - 1)
         # The total comes from the data, not the spectrum, so dropped null
         # directions still count in the denominator.
         total = float(np.sum(scaled**2) / (n - 1))
-        ratio = var / total if total > 0 else var
-        k = _n_keep(ratio, variance, cap)
+
+        def ratios(singular):
+            var = singular**2 / (n - 1)
+            return var / total if total > 0 else var
+
+        # Economy decomposition of the (n, f) data matrix: n² f work, no f x f covariance.
+        singular, axes = _principal_axes(scaled, lambda sv: _n_keep(ratios(sv), variance, cap))
+        var = singular**2 / (n - 1)
+        ratio = ratios(singular)
+        k = axes.shape[0]
         self.means_[name] = mean
         self.components_[name] = _orient(axes[:k])
         self.explained_variance_[name] = var[:k]
