@@ -29,6 +29,11 @@ def joint_identifier(name: str) -> str:
 
 
 def _frozen(a, dtype):
+    """``a`` as a read-only array of ``dtype`` that nobody else can write: shared when it is one
+    already (a read-only array owning its data), else a copy. Sharing keeps a 1,000-body set from
+    being copied again, and a Template.replace from copying every array it keeps."""
+    if isinstance(a, np.ndarray) and a.dtype == dtype and not a.flags.writeable and a.flags.owndata:
+        return a
     arr = np.array(a, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr

@@ -174,9 +174,10 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
     root = stage.GetDefaultPrim()
     jn = root.GetAttribute("usdbody:referenceJointNames")
     has_joints = bool(jn and jn.HasAuthoredValue())
-    out_names, sexes, points, prov, joints = [], [], [], [], []
+    out_names, sexes, prov, joints = [], [], [], []
+    points = None  # (bodies, n, 3), filled in place: a set of 1,000 bodies is 320 MB
     first_topology = None
-    for name, p in chosen:
+    for i, (name, p) in enumerate(chosen):
         mesh = UsdGeom.Mesh(p)
         pts = mesh.GetPointsAttr().Get()
         if pts is None:
@@ -212,7 +213,9 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
         # A body is where its transforms put it (a DCC may add some), then metres Y-up.
         frame = stage_io.check_affine(stage_io.local_to_internal(stage, p, f"{where}:{p.GetPath()}"),
                                       f"{where}:{p.GetPath()}", "world transform")
-        points.append(stage_io.transform_points(pts, frame))
+        if points is None:
+            points = np.empty((len(chosen),) + pts.shape)
+        points[i] = stage_io.transform_points(pts, frame)
         if has_joints:
             ja = p.GetAttribute("usdbody:referenceJoints")
             joints.append(stage_io.transform_points(np.asarray(ja.Get(), dtype=np.float64), frame)
@@ -222,7 +225,10 @@ def examples_from_stage(stage: Usd.Stage, template: Template | None = None, name
     ref = None
     if has_joints and all(j is not None for j in joints):
         ref = np.stack(joints)
-    return BodySet(names=tuple(out_names), sexes=tuple(sexes), points=np.stack(points), provenance=tuple(prov),
+    if points is None:
+        points = np.zeros((0, 0, 3))
+    points.setflags(write=False)  # the BodySet keeps this array instead of copying it
+    return BodySet(names=tuple(out_names), sexes=tuple(sexes), points=points, provenance=tuple(prov),
                    reference_joints=ref)
 
 
