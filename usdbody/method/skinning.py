@@ -102,8 +102,11 @@ class _Skinner:
         n, k = idx.shape
         self.n = n
         self.n_joints = int(idx.max()) + 1 if idx.size else 1
-        self.weights = csr_matrix((w.reshape(-1), idx.reshape(-1).astype(np.int64),
-                                   np.arange(0, n * k + 1, k, dtype=np.int64)), shape=(n, self.n_joints))
+        # Padding influences (weight 0: over half of a MakeHuman body's four) would add exact
+        # zeros; leaving them out halves the blend's work.
+        used = w != 0.0
+        indptr = np.concatenate([[0], np.cumsum(used.sum(axis=1))]).astype(np.int64)
+        self.weights = csr_matrix((w[used], idx[used].astype(np.int64), indptr), shape=(n, self.n_joints))
         homogeneous = np.ones((n, 4))
         homogeneous[:, :3] = p
         self.points = csr_matrix((homogeneous.reshape(-1), np.arange(4 * n), np.arange(0, 4 * n + 1, 4)),
