@@ -156,3 +156,31 @@ def test_unique_rows_is_numpys_unique_by_rows(sample_template):
         np.testing.assert_array_equal(got_values, values)
         np.testing.assert_array_equal(got_inverse, inverse.reshape(-1))
         np.testing.assert_array_equal(got_values[got_inverse], a)
+
+
+def test_zero_weight_influences_skin_as_usdskels_do():
+    """A zero weight contributes nothing, even on a joint whose transform is not finite: the blend
+    leaves padding influences out, as UsdSkel.SkinPointsLBS does (checked on its own result)."""
+    from pxr import Gf, UsdSkel, Vt
+
+    rng = np.random.default_rng(3)
+    n, m, k = 200, 5, 4
+    points = rng.normal(size=(n, 3))
+    idx = rng.integers(0, m, size=(n, k))
+    w = rng.random((n, k))
+    w[rng.random((n, k)) < 0.5] = 0.0
+    w[:, 0] += 0.1
+    idx = np.where(w == 0.0, m - 1, idx % (m - 1))  # the last joint only under zero weights
+    xf = np.tile(np.eye(4), (m, 1, 1))
+    xf[:, 3, :3] = rng.normal(size=(m, 3))
+    xf[:, :3, :3] += 0.1 * rng.normal(size=(m, 3, 3))
+    xf[m - 1] = np.nan
+    ours = linear_blend_skinning(points, idx, w, xf)
+    assert np.isfinite(ours).all()
+    q = Vt.Vec3fArray.FromNumpy(points.astype(np.float32))
+    xf_usd = xf.copy()
+    xf_usd[m - 1] = np.eye(4)  # any finite stand-in: a zero weight must not let it matter
+    assert UsdSkel.SkinPointsLBS(Gf.Matrix4d(1), Vt.Matrix4dArray.FromNumpy(xf_usd),
+                                 Vt.IntArray.FromNumpy(idx.reshape(-1).astype(np.int32)),
+                                 Vt.FloatArray.FromNumpy(w.reshape(-1).astype(np.float32)), k, q)
+    np.testing.assert_allclose(ours, np.array(q, dtype=np.float64), atol=2e-5)
