@@ -373,8 +373,10 @@ class BodyShapeModel:
         Exact for any body, because the rest shape is linear in the body vector (skeleton_points is
         linear in (T, s)) and the body vector is linear in the coefficients.
         """
-        zero = self.pca_.stack_coefficients({g: np.zeros(k) for g, k in self.pca_.n_components_.items()})
-        base = self.decode(template, zero).points
+        from .decoder import point_maps
+
+        maps = point_maps(self.pca_, template)  # the change per unit coefficient, built once
+        still = np.zeros((template.n_vertices, 3)), np.zeros((template.n_joints, 3))
         out = {}
         # The average person's slopes; the person-dependent part needs a person (see delta).
         if getattr(self, "change_", "cross-sectional") == "pairs":
@@ -384,7 +386,7 @@ class BodyShapeModel:
         else:
             slopes = self.regression_.slopes  # (K, p)
         for i, p in enumerate(self.parameter_names):
-            out[p] = self.decode(template, zero + slopes[:, i]).points - base
+            out[p] = maps.moved(*still, slopes[:, i])[0]
         return out
 
     # --- serialisation ----------------------------------------------------------------------

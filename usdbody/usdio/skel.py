@@ -116,12 +116,28 @@ def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
     """
     uvs = np.ascontiguousarray(uvs, dtype=np.float32)
     st = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
-    values, inverse = unique_rows(uvs)
+    values, inverse = _unique_uvs(uvs)
     if values.nbytes + inverse.size * 4 < uvs.nbytes:
         st.Set(Vt.Vec2fArray.FromNumpy(np.ascontiguousarray(values)))
         st.SetIndices(Vt.IntArray.FromNumpy(np.ascontiguousarray(inverse.reshape(-1), dtype=np.int32)))
     else:
         st.Set(Vt.Vec2fArray.FromNumpy(uvs))
+
+
+_UV_ROWS: dict = {}
+
+
+def _unique_uvs(uvs: np.ndarray) -> tuple:
+    """unique_rows(uvs), cached for a Template's read-only UVs: every variant asset of a batch
+    writes the same ones."""
+    if uvs.flags.writeable or not uvs.flags.owndata:
+        return unique_rows(uvs)
+    hit = _UV_ROWS.get(id(uvs))
+    if hit is None or hit[0] is not uvs:
+        if len(_UV_ROWS) > 8:
+            _UV_ROWS.clear()
+        hit = _UV_ROWS[id(uvs)] = (uvs, unique_rows(uvs))  # the array kept alive, so its id stays its
+    return hit[1]
 
 
 def author_skel_root_extent(root: Usd.Prim, times=None) -> Vt.Vec3fArray | None:
