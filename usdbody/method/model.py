@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
@@ -19,7 +18,7 @@ from .personal import (DEFAULT_FOLDS, DEFAULT_RANKS, CVResult, PersonTerms, _lin
                        fit_person_terms, identity_directions)
 from .pairs import (DEFAULT_PAIR_RANKS, MIN_SPREAD, PairCV, PairTerms, cross_validate_pairs, fit_pair_terms,
                     pair_basis)
-from .regression import DEFAULT_PARAMETERS, RegressionFit, fit_wls, prune
+from .regression import DEFAULT_PARAMETERS, fit_from_arrays, fit_to_arrays, fit_wls, prune
 from ..types import BodySet, BodyVectors, Template, template_checksum, topology_checksum
 
 UNITS = {"fat_percent": "percent", "hip_waist_ratio": "ratio"}
@@ -413,7 +412,7 @@ class BodyShapeModel:
             d[f"pca/{k}/explained_variance"] = pca.explained_variance_[k]
             d[f"pca/{k}/explained_variance_ratio"] = pca.explained_variance_ratio_[k]
             d[f"pca/{k}/total_variance"] = np.array([pca.total_variance_[k]])
-        d.update(_fit_to_arrays(self.regression_, "regression"))
+        d.update(fit_to_arrays(self.regression_, "regression"))
         d["method"] = np.array([self.method, self.method_])
         d["joint_params"] = np.array(self.joint_params_)
         if self.selection_ is not None:
@@ -425,7 +424,7 @@ class BodyShapeModel:
             d["selection/paper_rms_m"] = np.array([sel.paper_rms_m])
         if self.person_ is not None:
             d.update(self.person_.to_arrays("person"))
-            d.update(_fit_to_arrays(self.person_.fit, "person/fit"))
+            d.update(fit_to_arrays(self.person_.fit, "person/fit"))
         if getattr(self, "pairs_", None) is not None:
             cv = self.pair_selection_
             d.update(self.pairs_.to_arrays("pairs"))
@@ -486,7 +485,7 @@ class BodyShapeModel:
             pca.n_features_[k] = int(pca.means_[k].size)
         pca.coefficient_names_ = tuple(f"{g.name}:{i}" for g in groups for i in range(pca.n_components_[g.name]))
         m.pca_ = pca
-        m.regression_ = _fit_from_arrays(d, "regression")
+        m.regression_ = fit_from_arrays(d, "regression")
         m.selection_, m.person_, m.method_ = None, None, "linear"
         m.method, m.joint_params_ = "linear", m.parameters
         if "method" in d:  # older assets hold the linear model only
@@ -505,7 +504,7 @@ class BodyShapeModel:
             m.person_ = PersonTerms(k, np.asarray(d["person/x_mean"], float),
                                     np.asarray(d["person/linear"], float).reshape(-1, K),
                                     np.asarray(d["person/directions"], float).reshape(k, K),
-                                    _fit_from_arrays(d, "person/fit"))
+                                    fit_from_arrays(d, "person/fit"))
         elif m.method_ != "linear":
             raise ValueError(f"unknown model method {m.method_!r}")
         m.pairs_, m.pair_selection_, m.change_ = None, None, "cross-sectional"
@@ -532,41 +531,6 @@ class BodyShapeModel:
         else:
             m.calibration, m.calibration_ = None, None
         return m
-
-
-def _fit_to_arrays(r: RegressionFit, prefix: str) -> dict:
-    """A RegressionFit as {prefix/field: array}."""
-    d = {}
-    for f in dataclasses.fields(r):
-        v = getattr(r, f.name)
-        if f.name in ("param_names", "response_names"):
-            d[f"{prefix}/{f.name}"] = np.array(v)
-        elif f.name == "alpha":
-            d[f"{prefix}/alpha"] = np.array([np.nan if v is None else v])
-        else:
-            d[f"{prefix}/{f.name}"] = np.asarray(v)
-    return d
-
-
-def _fit_from_arrays(d: Mapping, prefix: str) -> RegressionFit:
-    """Inverse of _fit_to_arrays."""
-    kw = {}
-    for f in dataclasses.fields(RegressionFit):
-        v = d[f"{prefix}/{f.name}"]
-        if f.name in ("param_names", "response_names"):
-            kw[f.name] = tuple(str(x) for x in v)
-        elif f.name == "alpha":
-            kw[f.name] = None if np.isnan(v[0]) else float(v[0])
-        elif f.name in ("n", "df_resid"):
-            kw[f.name] = int(v)
-        else:
-            kw[f.name] = np.asarray(v)
-    kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
-    for key in ("se", "t", "p_values"):
-        kw[key] = kw[key].reshape(kw["coef"].shape)
-    kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
-    kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
-    return RegressionFit(**kw)
 
 
 def vertex_metric(model: "BodyShapeModel", template: Template) -> np.ndarray:

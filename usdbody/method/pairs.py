@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
-from .regression import RegressionFit, _f_sf, _t_sf
+from .regression import RegressionFit, _f_sf, _t_sf, fit_from_arrays, fit_to_arrays
 
 __all__ = ["PairTerms", "PairCV", "fit_first_difference", "fit_pair_terms", "cross_validate_pairs",
            "pair_basis", "DEFAULT_PAIR_RANKS", "MIN_SPREAD"]
@@ -167,16 +167,12 @@ class PairTerms:
         return self.slopes_for(self.identity(c_src, x_src)) @ dx
 
     def to_arrays(self, prefix: str) -> dict:
-        from .model import _fit_to_arrays
-
         return {f"{prefix}/k": np.array([self.k]), f"{prefix}/basis": self.basis, f"{prefix}/back": self.back,
                 f"{prefix}/base": self.base, f"{prefix}/linear": self.linear,
-                f"{prefix}/directions": self.directions, **_fit_to_arrays(self.fit, f"{prefix}/fit")}
+                f"{prefix}/directions": self.directions, **fit_to_arrays(self.fit, f"{prefix}/fit")}
 
     @classmethod
     def from_arrays(cls, d, prefix: str) -> "PairTerms":
-        from .model import _fit_from_arrays
-
         k = int(np.asarray(d[f"{prefix}/k"])[0])
         back = np.asarray(d[f"{prefix}/back"], float)
         back = back.reshape(-1, back.shape[-1])
@@ -184,7 +180,7 @@ class PairTerms:
         base = np.asarray(d[f"{prefix}/base"], float).reshape(-1, back.shape[1])
         K = base.shape[0]
         return cls(k, basis, back, base, np.asarray(d[f"{prefix}/linear"], float).reshape(-1, K),
-                   np.asarray(d[f"{prefix}/directions"], float).reshape(k, K), _fit_from_arrays(d, f"{prefix}/fit"))
+                   np.asarray(d[f"{prefix}/directions"], float).reshape(k, K), fit_from_arrays(d, f"{prefix}/fit"))
 
 
 def _split(dx, basis, back, base) -> tuple:

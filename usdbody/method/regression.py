@@ -362,3 +362,38 @@ def restrict(fit: RegressionFit, mask) -> RegressionFit:
     slopes = np.where(mask, 0.0, fit.slopes)
     intercept = fit.intercepts + np.where(mask, fit.slopes, 0.0) @ fit.x_mean
     return dataclasses.replace(fit, coef=np.column_stack([intercept, slopes]), pruned=mask)
+
+
+def fit_to_arrays(r: RegressionFit, prefix: str) -> dict:
+    """A RegressionFit as {prefix/field: array}, for a model file (see usdbody.usdio.model)."""
+    d = {}
+    for f in dataclasses.fields(r):
+        v = getattr(r, f.name)
+        if f.name in ("param_names", "response_names"):
+            d[f"{prefix}/{f.name}"] = np.array(v)
+        elif f.name == "alpha":
+            d[f"{prefix}/alpha"] = np.array([np.nan if v is None else v])
+        else:
+            d[f"{prefix}/{f.name}"] = np.asarray(v)
+    return d
+
+
+def fit_from_arrays(d: Mapping, prefix: str) -> RegressionFit:
+    """Inverse of :func:`fit_to_arrays`."""
+    kw = {}
+    for f in dataclasses.fields(RegressionFit):
+        v = d[f"{prefix}/{f.name}"]
+        if f.name in ("param_names", "response_names"):
+            kw[f.name] = tuple(str(x) for x in v)
+        elif f.name == "alpha":
+            kw[f.name] = None if np.isnan(v[0]) else float(v[0])
+        elif f.name in ("n", "df_resid"):
+            kw[f.name] = int(v)
+        else:
+            kw[f.name] = np.asarray(v)
+    kw["coef"] = kw["coef"].reshape(len(kw["response_names"]), -1)
+    for key in ("se", "t", "p_values"):
+        kw[key] = kw[key].reshape(kw["coef"].shape)
+    kw["cov_unscaled"] = kw["cov_unscaled"].reshape(kw["coef"].shape[1], kw["coef"].shape[1])
+    kw["pruned"] = kw["pruned"].astype(bool).reshape(len(kw["response_names"]), -1)
+    return RegressionFit(**kw)
