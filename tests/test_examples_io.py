@@ -128,3 +128,22 @@ def test_repeated_body_names_in_a_set_are_refused(tmp_path, template):
     stage.GetRootLayer().Save()
     with pytest.raises(UsdFormatError, match="both named 'a'"):
         examples_io.read_examples(path, template)
+
+
+def test_frozen_arrays_are_shared_only_when_nobody_can_write_them(sample_set):
+    """A set's points are read-only and shared with replacements; a writable array given to a
+    dataclass is copied, so writing it afterwards changes nothing inside."""
+    from usdbody.types import BodySet
+
+    sample_set = sample_set[1]
+    assert not sample_set.points.flags.writeable
+    again = BodySet(names=sample_set.names, sexes=sample_set.sexes, points=sample_set.points,
+                    provenance=sample_set.provenance)
+    assert again.points is sample_set.points
+    mine = np.array(sample_set.points)
+    copy = BodySet(names=sample_set.names, sexes=sample_set.sexes, points=mine, provenance=sample_set.provenance)
+    mine[0, 0, 0] += 1.0
+    assert copy.points is not mine and copy.points[0, 0, 0] == sample_set.points[0, 0, 0]
+    view = sample_set.points[:2]  # read-only, but a view: its base could be shared elsewhere
+    assert BodySet(names=sample_set.names[:2], sexes=sample_set.sexes[:2], points=view,
+                   provenance=sample_set.provenance[:2]).points is not view
