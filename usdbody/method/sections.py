@@ -8,6 +8,7 @@ its import cost more than the measuring in a `modify` process.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,8 +99,8 @@ class Band:
     plane and whose lower vertices all lie below its lowest plane cannot have a crossing among
     the left-out edges, so cutting the band's edges finds every crossing the full region has.
 
-    edges : (k,) int64 sorted local edge ids; corners : _EdgeCorners of those edges;
-    upper, lower : vertex ids.
+    edges : (k,) int64 sorted local edge ids; a, b : (k,) their endpoint vertex ids; corners :
+    _EdgeCorners of those edges; upper, lower : vertex ids.
     """
 
     def __init__(self, mesh: RegionMesh, h, lo, hi, margin=BAND_MARGIN):
@@ -110,6 +111,7 @@ class Band:
         down[mesh.vertices] = np.all(hv < lo - margin, axis=0)
         a, b = mesh.edge_a, mesh.edge_b
         self.edges = np.flatnonzero(~((up[a] & up[b]) | (down[a] & down[b])))
+        self.a, self.b = a[self.edges], b[self.edges]
         remap = np.full(a.size, -1, np.int64)
         remap[self.edges] = np.arange(self.edges.size)
         ce = remap[mesh.corner_edge]
@@ -168,87 +170,153 @@ def section_points(points, mesh: RegionMesh, normals, levels, seeds, select_all=
     :func:`heights`; band : optional Band that holds for these bodies (a shortcut, same result).
     """
     n_b, n_k = levels.shape
+    n_groups = n_b * n_k
     if h is None:
         h = heights(points, normals)
     if band is not None:
-        cand, corners = band.edges, band.corners
-        ha, hb = h[:, mesh.edge_a[cand]], h[:, mesh.edge_b[cand]]
+        a, b, corners = band.a, band.b, band.corners
     else:
-        ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
-        # Only edges spanning some body's range of levels can cross a plane; cutting just those
-        # keeps the (B, E, K) work proportional to the band being searched, not the region.
-        lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
-        cand = np.nonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))[0]
-        remap = np.full(mesh.edge_a.size, -1, np.int64)
-        remap[cand] = np.arange(cand.size)
-        corner_edge = remap[mesh.corner_edge]
-        corners = _EdgeCorners(corner_edge[corner_edge >= 0], cand.size)  # still in polygon order
-        ha, hb = ha[:, cand], hb[:, cand]
-    pa, pb = points[:, mesh.edge_a[cand]], points[:, mesh.edge_b[cand]]  # (B, E, 3)
-    above_a = ha[:, :, None] >= levels[:, None, :]
-    cross = above_a != (hb[:, :, None] >= levels[:, None, :])  # (B, E, K)
-    b_i, e_i, k_i = np.nonzero(cross)
-    t = (levels[b_i, k_i] - ha[b_i, e_i]) / (hb[b_i, e_i] - ha[b_i, e_i])
-    xyz = pa[b_i, e_i] + t[:, None] * (pb[b_i, e_i] - pa[b_i, e_i])
-    u_ax, v_ax = plane_basis(normals)
-    rel = xyz - seeds[b_i, k_i]
-    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[b_i]), np.einsum("nc,nc->n", rel, v_ax[b_i])], 1)
-    group = b_i * n_k + k_i
-    n_groups = n_b * n_k
-
-    group_open = np.zeros(n_groups, bool)
+        a, b, corners = _spanning_edges(mesh, h, levels)
+    group, edge, uv = _crossings(points, h, a, b, normals, levels, seeds)
     if select_all:
-        chosen = np.ones(b_i.size, bool)
+        group_open = np.zeros(n_groups, bool)
     else:
-        # A closed polygon crosses a plane an even number of times, so consecutive crossing
-        # corners of one polygon, in (body, level, corner) order, pair up into section segments.
-        n_nodes = b_i.size
-        deg = corners.count[e_i]  # a crossed edge's polygons each hold one end of a segment
-        entry_start = np.cumsum(deg) - deg
-        entry_node = np.repeat(np.arange(n_nodes), deg)
-        entry_corner = corners.corner[corners.start[e_i][entry_node] + np.arange(entry_node.size)
-                                      - entry_start[entry_node]]
-        key = group[entry_node] * corners.n_corners + entry_corner
-        perm = np.argsort(key)
-        nodes = entry_node[perm]
-        s0, s1 = nodes[0::2], nodes[1::2]
-        position = np.empty_like(perm)
-        position[perm] = np.arange(perm.size)
-        seg_of = position // 2  # the segment each (node, polygon) entry ended up in
-        first = seg_of[entry_start]
-        second = np.where(deg == 2, seg_of[np.minimum(entry_start + 1, seg_of.size - 1)], -1)
-        if corners.manifold:
-            n_comp, label = chain_labels(s0, s1, first, second)
-        else:
-            n_comp, label = _scipy_labels(s0, s1, n_nodes)
-        # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
-        u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
-        straddle = (v0 > 0) != (v1 > 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
-        hits = np.bincount(label[s0], weights=(straddle & (u_hit > 0)), minlength=n_comp)
-        outside = (np.round(hits).astype(np.int64) % 2) == 0
-        dist = np.full(n_comp, np.inf)
-        np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
-        comp_group = np.zeros(n_comp, np.int64)
-        comp_group[label] = group
-        order = np.lexsort((dist, outside, comp_group))
-        first = np.ones(order.size, bool)
-        first[1:] = comp_group[order[1:]] != comp_group[order[:-1]]
-        picked = np.zeros(n_comp, bool)
-        picked[order[first]] = True
-        chosen = picked[label]
-        # Inside the region every crossed edge joins two segments; a chain end means the loop
-        # runs into polygons outside the region.
-        degree = np.bincount(s0, minlength=n_nodes) + np.bincount(s1, minlength=n_nodes)
-        comp_open = np.zeros(n_comp, bool)
-        comp_open[label[degree == 1]] = True
-        group_open[comp_group[picked]] = comp_open[picked]
+        chosen, group_open = _tape_loops(group, edge, uv, corners, n_groups)
+        group, uv = group[chosen], uv[chosen]
+    bounds = np.zeros(n_groups + 1, np.int64)
+    np.cumsum(np.bincount(group, minlength=n_groups), out=bounds[1:])
+    return SectionPoints(uv, bounds, group_open)
 
-    n_points = np.bincount(group[chosen], minlength=n_groups)
-    order = np.argsort(group[chosen], kind="stable")
-    bounds = np.concatenate([[0], np.cumsum(n_points)])
-    return SectionPoints(uv[chosen][order], bounds, group_open)
+
+def _spanning_edges(mesh: RegionMesh, h, levels):
+    """The edges of ``mesh`` spanning some body's range of levels: endpoint vertices a, b (E,) and
+    their _EdgeCorners. Only these can cross a plane; cutting just them keeps the (B, K, E) work
+    proportional to the band being searched, not the region."""
+    ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
+    lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
+    cand = np.flatnonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))
+    remap = np.full(mesh.edge_a.size, -1, np.int64)
+    remap[cand] = np.arange(cand.size)
+    corner_edge = remap[mesh.corner_edge]
+    corners = _EdgeCorners(corner_edge[corner_edge >= 0], cand.size)  # still in polygon order
+    return mesh.edge_a[cand], mesh.edge_b[cand], corners
+
+
+def _crossings(points, h, a, b, normals, levels, seeds):
+    """Where edges a -> b (E,) vertex ids cross the planes, one node per crossing, sorted by group
+    (section b*K + k), then edge: group (n,) int64, edge (n,) int64 position in a and b, uv (n, 2)
+    in-plane coordinates relative to the section's seed.
+    """
+    n_b, n_k = levels.shape
+    n_e = a.size
+    if n_b == 1:  # no body index to carry: gather from the one body's rows
+        h0, p0, lev = h[0], points[0], levels[0]
+        ha, hb = h0[a], h0[b]
+        above = lev[:, None]
+        group, edge = np.divmod(np.flatnonzero((ha >= above) != (hb >= above)), n_e)  # (K, E) cut
+        ha, hb = ha[edge], hb[edge]
+        t = (lev[group] - ha) / (hb - ha)
+        pa = p0[a[edge]]
+        xyz = pa + t[:, None] * (p0[b[edge]] - pa)
+        # One einsum for u and v: it sums each product triple as the batch's "nc,nc->n" does.
+        return group, edge, np.einsum("nc,jc->nj", xyz - seeds[0][group], _basis_one(normals[0]))
+    ha, hb = h[:, a], h[:, b]  # (B, E)
+    above = levels[:, :, None]
+    # (B, K, E) with the edges innermost: long contiguous comparisons, nodes come out by group.
+    group, edge = np.divmod(np.flatnonzero((ha[:, None, :] >= above) != (hb[:, None, :] >= above)), n_e)
+    body = group // n_k
+    at = body * n_e + edge
+    ha, hb = ha.reshape(-1)[at], hb.reshape(-1)[at]
+    t = (levels.reshape(-1)[group] - ha) / (hb - ha)
+    pa = points[body, a[edge]]
+    xyz = pa + t[:, None] * (points[body, b[edge]] - pa)
+    u_ax, v_ax = plane_basis(normals)
+    rel = xyz - seeds.reshape(-1, 3)[group]
+    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[body]), np.einsum("nc,nc->n", rel, v_ax[body])], 1)
+    return group, edge, uv
+
+
+def _basis_one(n):
+    """(2, 3) rows u, v of :func:`plane_basis` for one normal n (3,), in python floats: the same
+    products, sums and square root, without numpy's fixed cost on (1, 3) arrays."""
+    n0, n1, n2 = n.tolist()
+    r0, r1, r2 = (1.0, 0.0, 0.0) if abs(n0) < 0.9 else (0.0, 0.0, 1.0)
+    u0, u1, u2 = n1 * r2 - n2 * r1, n2 * r0 - n0 * r2, n0 * r1 - n1 * r0
+    norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / norm, u1 / norm, u2 / norm
+    return np.array([[u0, u1, u2], [n1 * u2 - n2 * u1, n2 * u0 - n0 * u2, n0 * u1 - n1 * u0]])
+
+
+def _segments(group, edge, corners, n_groups):
+    """The section segments joining crossing nodes: s0, s1 (n_seg,) their end nodes, first, second
+    (n_nodes,) each node's segments (second -1 when the edge has one polygon).
+
+    A closed polygon crosses a plane an even number of times, so consecutive crossing corners of
+    one polygon, in (group, corner) order, pair up into section segments.
+    """
+    n_nodes = group.size
+    deg = corners.count[edge]  # a crossed edge's polygons each hold one end of a segment
+    entry_start = np.cumsum(deg) - deg
+    entry_node = np.repeat(np.arange(n_nodes), deg)
+    entry_corner = corners.corner[corners.start[edge][entry_node] + np.arange(entry_node.size)
+                                  - entry_start[entry_node]]
+    perm = _argsort_distinct(group[entry_node] * corners.n_corners + entry_corner, n_groups * corners.n_corners)
+    nodes = entry_node[perm]
+    seg_of = np.empty_like(perm)  # the segment each (node, polygon) entry ended up in
+    seg_of[perm] = np.arange(perm.size) // 2
+    first = seg_of[entry_start]
+    second = np.where(deg == 2, seg_of[np.minimum(entry_start + 1, seg_of.size - 1)], -1)
+    return nodes[0::2], nodes[1::2], first, second
+
+
+def _argsort_distinct(key, bound):
+    """argsort of distinct int64 keys in [0, bound): the keys are sorted with their positions packed
+    into the low bits, as numpy sorts values much faster than it argsorts them."""
+    n = key.size
+    bits = max(int(n).bit_length(), 1)
+    if bound > 1 << (62 - bits):
+        return np.argsort(key)
+    packed = (key << bits) | np.arange(n)
+    packed.sort()
+    return packed & ((1 << bits) - 1)
+
+
+def _tape_loops(group, edge, uv, corners, n_groups):
+    """Which crossing nodes (group, edge, uv of :func:`_crossings`) lie on the loop the tape takes
+    in each section: chosen (n,) bool, and open (n_groups,) bool, that loop ends at the region's
+    boundary. The tape takes the loop around the seed, else the one passing nearest to it."""
+    n_nodes = group.size
+    s0, s1, first, second = _segments(group, edge, corners, n_groups)
+    if corners.manifold:
+        # A loop lies in one section, so it is at most as long as the largest section.
+        longest = int(np.bincount(group).max()) if n_nodes else 0
+        n_comp, label = chain_labels(s0, s1, first, second, longest)
+    else:
+        n_comp, label = _scipy_labels(s0, s1, n_nodes)
+    # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
+    u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
+    straddle = (v0 > 0) != (v1 > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
+    hits = np.bincount(label[s0[straddle & (u_hit > 0)]], minlength=n_comp)
+    outside = (hits & 1) == 0
+    dist = np.full(n_comp, np.inf)
+    np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
+    comp_group = np.zeros(n_comp, np.int64)
+    comp_group[label] = group
+    order = np.lexsort((dist, outside, comp_group))
+    lead = np.ones(order.size, bool)
+    lead[1:] = comp_group[order[1:]] != comp_group[order[:-1]]
+    picked = np.zeros(n_comp, bool)
+    picked[order[lead]] = True
+    # Inside the region every crossed edge joins two segments; a chain end means the loop
+    # runs into polygons outside the region.
+    degree = np.bincount(s0, minlength=n_nodes) + np.bincount(s1, minlength=n_nodes)
+    comp_open = np.zeros(n_comp, bool)
+    comp_open[label[degree == 1]] = True
+    group_open = np.zeros(n_groups, bool)
+    group_open[comp_group[picked]] = comp_open[picked]
+    return picked[label], group_open
 
 
 class _EdgeCorners:
@@ -263,18 +331,22 @@ class _EdgeCorners:
         self.manifold = bool(self.count.max(initial=0) <= 2)
 
 
-def chain_labels(s0, s1, first, second):
+def chain_labels(s0, s1, first, second, longest=None):
     """Connected components of the section graph: (n_comp, label (n_nodes,) int).
 
     Nodes are crossed edges, segments (s0[i], s1[i]) join them, and first/second (n_nodes,) are
     each node's segments (second -1 at a chain end). The labels are those of
     scipy.sparse.csgraph.connected_components: components numbered in the order of their lowest
     node. With at most two segments per node the components are chains and cycles, and pointer
-    doubling along them finds each one's lowest node in log2(length) steps.
+    doubling along them finds each one's lowest node in log2(length) steps. ``longest`` bounds
+    the segments of any one component (default: all segments).
     """
     n_seg, n_nodes = s0.size, first.size
+    if n_nodes == 0:
+        return 0, np.zeros(0, np.int64)
     if n_seg == 0 or np.any(s0 == s1):
         return _scipy_labels(s0, s1, n_nodes)
+    longest = n_seg if longest is None else min(int(longest), n_seg)
     # Half-segment 2i runs s0[i] -> s1[i], 2i + 1 runs s1[i] -> s0[i]; its successor leaves the
     # head node by the head's other segment, or stays put at a chain end.
     head = np.empty(2 * n_seg, np.int64)
@@ -285,7 +357,7 @@ def chain_labels(s0, s1, first, second):
     succ = np.where(other < 0, np.arange(2 * n_seg), 2 * other + (s0[other] != head))
     low = np.repeat(np.minimum(s0, s1), 2)
     span = 1
-    while span < n_seg:
+    while span < longest:
         low = np.minimum(low, low[succ])
         succ = succ[succ]
         span *= 2
