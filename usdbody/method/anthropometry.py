@@ -243,14 +243,15 @@ def _girth_planes(points, lm: GirthLandmark):
     """Planes of one landmark on B bodies: normals (B, 3), levels (B, K), seeds (B, K, 3)."""
     a = lm.set_mean(points, "from_vertices")
     b = lm.set_mean(points, "to_vertices")
-    fr = np.linspace(lm.fractions[0], lm.fractions[1], int(lm.samples))
+    fr = lm.level_fractions
     centres = a[:, None] + fr[None, :, None] * (b - a)[:, None]  # (B, K, 3)
     if lm.uses_up_normal:
-        normals = np.broadcast_to(UP, a.shape).copy()
+        normals = np.empty_like(a)
+        normals[:] = UP
     else:
         normals = lm.set_mean(points, "normal_to") - lm.set_mean(points, "normal_from")
         with np.errstate(invalid="ignore", divide="ignore"):  # coinciding vertices: _measure_girth says so
-            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+            normals /= np.sqrt(np.add.reduce(normals * normals, axis=1, keepdims=True))  # np.linalg.norm's sum
     levels = np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
         s = lm.set_mean(points, "seed")  # (B, 3)
@@ -287,7 +288,7 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
     planes = [_girth_planes(points, lm) for lm in lms]
     outcomes = [None] * len(lms)
     for j, (lm, (normals, _, _)) in enumerate(zip(lms, planes)):
-        if not np.all(np.isfinite(normals)):
+        if not lm.uses_up_normal and not np.isfinite(normals).all():
             i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
             outcomes[j] = ("normal", InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices "
                                                 f"coincide; expected two distinct vertex sets along the part"))
@@ -304,27 +305,30 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
     sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
     perimeter, area = polygon_hulls(sp)
     n_b, n_all = levels.shape
+    # (B, K_all) views, group b*K_all + k of sp; each landmark owns a run of columns.
+    perimeter, area, is_open = (v.reshape(n_b, n_all) for v in (perimeter, area, sp.open))
     offset = 0
     for j in live:
         lm = lms[j]
         n_k = planes[j][1].shape[1]
-        gid = np.arange(n_b)[:, None] * n_all + offset + np.arange(n_k)[None, :]  # (B, K) groups in sp
+        cols = slice(offset, offset + n_k)
         offset += n_k
-        bad = area[gid] < _MIN_SECTION_AREA
+        bad = area[:, cols] < _MIN_SECTION_AREA
         if bad.any():
             i, k = (int(x[0]) for x in np.nonzero(bad))
+            g = i * n_all + cols.start + k
             outcomes[j] = ("section", InputError(
                 f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
-                f"{int(sp.n_points[gid[i, k]])} points) encloses {area[gid[i, k]]:.3g} m^2; expected a closed "
+                f"{int(sp.n_points[g])} points) encloses {area[i, cols.start + k]:.3g} m^2; expected a closed "
                 f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
             ))
             continue
         # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
         # of this part; they count only when no level of the search is closed.
-        is_open = sp.open[gid]
-        usable = ~is_open | ~np.any(~is_open, axis=1, keepdims=True)
+        closed = ~is_open[:, cols]
+        usable = closed | ~closed.any(axis=1, keepdims=True)
         sign = 1.0 if lm.pick == "min" else -1.0
-        score = np.where(usable, sign * perimeter[gid], np.inf)
+        score = np.where(usable, sign * perimeter[:, cols], np.inf)
         outcomes[j] = sign * score.min(axis=1)
     return outcomes
 

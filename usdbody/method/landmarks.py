@@ -116,17 +116,25 @@ class GirthLandmark:
             raise ParameterError(f"{where}: 'from' and 'to' need at least one vertex each")
         if (self.normal_from.size == 0) != (self.normal_to.size == 0):
             raise ParameterError(f"{where}: normal needs both 'from' and 'to' vertices, or 'up'")
+        grid = np.linspace(self.fractions[0], self.fractions[1], int(self.samples))
+        grid.setflags(write=False)
+        object.__setattr__(self, "_grid", grid)
 
     @property
     def uses_up_normal(self) -> bool:
         return self.normal_from.size == 0
+
+    @property
+    def level_fractions(self) -> np.ndarray:
+        """(samples,) read-only: the fractions of the planes tried, evenly spaced over ``fractions``."""
+        return self._grid
 
     def set_mean(self, points, f: str):
         """(B, 3) the (weighted) mean of vertex set ``f`` on bodies points (B, n, 3)."""
         idx = getattr(self, f)
         if f in self.weights:
             return np.einsum("k,bkc->bc", self.weights[f], points[:, idx])
-        return points[:, idx].mean(axis=1)
+        return np.add.reduce(points[:, idx], axis=1) / idx.size  # ndarray.mean's sum and division, less overhead
 
     def to_dict(self) -> dict:
         normal = "up" if self.uses_up_normal else {"from": self.normal_from.tolist(), "to": self.normal_to.tolist()}

@@ -390,10 +390,12 @@ def polygon_hulls(sp: SectionPoints) -> tuple:
     count = np.diff(sp.bounds)
     group = np.repeat(np.arange(n_groups), count)
     perimeter, area = np.zeros(n_groups), np.zeros(n_groups)
+    uv = sp.uv
     keep = count[group] >= 3
     if not keep.any():
         return perimeter, area
-    group, uv = group[keep], sp.uv[keep]
+    if not keep.all():
+        group, uv = group[keep], uv[keep]
     n = np.maximum(count, 1)
     x = uv[:, 0] - (np.bincount(group, uv[:, 0], n_groups) / n)[group]
     y = uv[:, 1] - (np.bincount(group, uv[:, 1], n_groups) / n)[group]
@@ -406,21 +408,75 @@ def polygon_hulls(sp: SectionPoints) -> tuple:
     dup[1:] = (group[1:] == group[:-1]) & (np.abs(x[1:] - x[:-1]) < 1e-12) & (np.abs(y[1:] - y[:-1]) < 1e-12)
     if dup.any():
         x, y, group = x[~dup], y[~dup], group[~dup]
-    while True:
-        brk = np.flatnonzero(group[1:] != group[:-1])
-        starts = np.concatenate([[0], brk + 1])
-        ends = np.concatenate([brk, [group.size - 1]])
-        nxt = np.arange(1, group.size + 1)
-        nxt[ends] = starts
-        prv = np.arange(-1, group.size - 1)
-        prv[starts] = ends
-        turn = (x - x[prv]) * (y[nxt] - y) - (y - y[prv]) * (x[nxt] - x)
-        convex = turn >= 0
-        if convex.all():
-            break
-        x, y, group = x[convex], y[convex], group[convex]
+    x, y, group, nxt = _strike_reflex(x, y, group)
     perimeter += np.bincount(group, np.hypot(x[nxt] - x, y[nxt] - y), n_groups)
     area += 0.5 * np.bincount(group, x * y[nxt] - x[nxt] * y, n_groups)
     small = np.bincount(group, minlength=n_groups) < 3
     perimeter[small], area[small] = 0.0, 0.0
     return perimeter, area
+
+
+_FEW_REFLEX = 16  # with at most this many reflex vertices left, striking them in python is cheaper
+
+
+def _strike_reflex(x, y, group):
+    """Strike reflex vertices of the angle-ordered polygons (x, y (n,) by group) until none is
+    left, all at once pass by pass: x, y, group of the hull vertices and nxt, each one's successor.
+
+    The last passes strike a few vertices each (a dent peels from both ends); they run in python
+    on the vertices next to the struck ones, the only ones whose turn can change.
+    """
+    while True:
+        nxt, prv = _ring_links(group)
+        turn = (x - x[prv]) * (y[nxt] - y) - (y - y[prv]) * (x[nxt] - x)
+        convex = turn >= 0
+        if convex.all():
+            return x, y, group, nxt
+        strike = np.flatnonzero(~convex)
+        if strike.size <= _FEW_REFLEX:
+            alive = np.ones(x.size, bool)
+            alive[_strike_rest(x, y, nxt, prv, strike.tolist())] = False
+            x, y, group = x[alive], y[alive], group[alive]
+            return x, y, group, _ring_links(group)[0]
+        x, y, group = x[convex], y[convex], group[convex]
+
+
+def _ring_links(group):
+    """nxt, prv (n,) int64: each point's successor and predecessor in its group's ring, for groups
+    (n,) contiguous."""
+    brk = np.flatnonzero(group[1:] != group[:-1])
+    starts = np.concatenate([[0], brk + 1])
+    ends = np.concatenate([brk, [group.size - 1]])
+    nxt = np.arange(1, group.size + 1)
+    nxt[ends] = starts
+    prv = np.arange(-1, group.size - 1)
+    prv[starts] = ends
+    return nxt, prv
+
+
+def _strike_rest(x, y, nxt, prv, strike) -> list:
+    """The passes of :func:`_strike_reflex` one vertex at a time, from a first list ``strike`` of
+    vertices to strike: the vertices struck. x, y (n,) float64; nxt, prv (n,) int64 ring links,
+    updated in place.
+
+    Each pass unlinks the vertices struck (in any order: a linked list ends the same), then
+    re-tests the turn at their surviving neighbours with the numpy pass's arithmetic, reading
+    single values (as python floats), which beats converting whole arrays for a few vertices.
+    """
+    xs, ys, after, before = x.item, y.item, nxt.item, prv.item
+    gone = set()
+    while strike:
+        gone.update(strike)
+        touched = set()
+        for i in strike:
+            p, q = before(i), after(i)
+            nxt[p], prv[q] = q, p
+            touched.add(p)
+            touched.add(q)
+        strike = []
+        for i in touched - gone:
+            p, q = before(i), after(i)
+            xi, yi = xs(i), ys(i)
+            if not (xi - xs(p)) * (ys(q) - yi) - (yi - ys(p)) * (xs(q) - xi) >= 0:
+                strike.append(i)
+    return list(gone)
