@@ -10,7 +10,7 @@ from ..errors import InputError, ParameterError, TopologyError
 from ..types import SEXES
 from .landmarks import GIRTH_NAMES, GirthLandmark, load_landmarks
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
-from .sections import band_for, heights, polygon_hulls, section_points
+from .sections import band_for, crossings, heights, hulls_of, polygon_hulls, section_points, sections_of
 
 MEASUREMENT_FIELDS = (
     "stature_cm",
@@ -285,6 +285,36 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
     Cutting the landmarks together gives each the sections it gets alone: a section's points and
     loops depend only on its own body and level.
     """
+    return _measure_cuts(points, topology, [(lms, keys)], regions, names, first)[0]
+
+
+def _measure_cuts(points, topology, cuts, regions, names, first) -> list:
+    """:func:`_measure_cut` of each (lms, keys) in ``cuts`` on the same B bodies: one list of
+    outcomes per cut. The cuts' loops and hulls are found together (each section's depend on
+    its own points only), paying their fixed cost once."""
+    planned = [_plan_cut(points, topology, lms, regions, names, first, keys) for lms, keys in cuts]
+    live = [c for c in planned if c.crossings is not None]
+    if live:
+        sps = sections_of([c.crossings for c in live])
+        for c, sp, (perimeter, area) in zip(live, sps, hulls_of(sps)):
+            _score_cut(c, sp, perimeter, area, names, first)
+    return [c.outcomes for c in planned]
+
+
+@dataclass(eq=False)
+class _PlannedCut:
+    """One cut under way: its landmarks, their planes (normals, levels, seeds) and outcomes so
+    far, the landmarks still live, and the Crossings of their levels (None: nothing to cut)."""
+
+    lms: list
+    planes: list
+    outcomes: list
+    live: list
+    crossings: object = None
+
+
+def _plan_cut(points, topology, lms, regions, names, first, keys) -> _PlannedCut:
+    """The planes of a cut's landmarks and the crossings of the live ones (see _measure_cut)."""
     planes = [_girth_planes(points, lm) for lm in lms]
     outcomes = [None] * len(lms)
     for j, (lm, (normals, _, _)) in enumerate(zip(lms, planes)):
@@ -293,31 +323,36 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
             outcomes[j] = ("normal", InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices "
                                                 f"coincide; expected two distinct vertex sets along the part"))
     live = [j for j in range(len(lms)) if outcomes[j] is None]
-    if not live:
-        return outcomes
-    normals = planes[live[0]][0]
-    levels = np.concatenate([planes[j][1] for j in live], axis=1)
-    seeds = np.concatenate([planes[j][2] for j in live], axis=1)
-    mesh = topology.region(lms[live[0]].region, regions[lms[live[0]].region])
-    h = heights(points, normals)
-    band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
-                    levels.max(axis=1, keepdims=True))
-    sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
-    perimeter, area = polygon_hulls(sp)
-    n_b, n_all = levels.shape
+    cut = _PlannedCut(lms, planes, outcomes, live)
+    if live:
+        normals = planes[live[0]][0]
+        levels = planes[live[0]][1] if len(live) == 1 else np.concatenate([planes[j][1] for j in live], axis=1)
+        seeds = planes[live[0]][2] if len(live) == 1 else np.concatenate([planes[j][2] for j in live], axis=1)
+        mesh = topology.region(lms[live[0]].region, regions[lms[live[0]].region])
+        h = heights(points, normals)
+        band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
+                        levels.max(axis=1, keepdims=True))
+        cut.crossings = crossings(points, mesh, normals, levels, seeds, h=h, band=band)
+    return cut
+
+
+def _score_cut(cut: _PlannedCut, sp, perimeter, area, names, first) -> None:
+    """Each live landmark's girth from its levels' hulls (or its refusal), into cut.outcomes."""
+    n_b = cut.planes[cut.live[0]][1].shape[0]
+    n_all = sp.open.size // n_b
     # (B, K_all) views, group b*K_all + k of sp; each landmark owns a run of columns.
     perimeter, area, is_open = (v.reshape(n_b, n_all) for v in (perimeter, area, sp.open))
     offset = 0
-    for j in live:
-        lm = lms[j]
-        n_k = planes[j][1].shape[1]
+    for j in cut.live:
+        lm = cut.lms[j]
+        n_k = cut.planes[j][1].shape[1]
         cols = slice(offset, offset + n_k)
         offset += n_k
         bad = area[:, cols] < _MIN_SECTION_AREA
         if bad.any():
             i, k = (int(x[0]) for x in np.nonzero(bad))
             g = i * n_all + cols.start + k
-            outcomes[j] = ("section", InputError(
+            cut.outcomes[j] = ("section", InputError(
                 f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
                 f"{int(sp.n_points[g])} points) encloses {area[i, cols.start + k]:.3g} m^2; expected a closed "
                 f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
@@ -329,8 +364,7 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
         usable = closed | ~closed.any(axis=1, keepdims=True)
         sign = 1.0 if lm.pick == "min" else -1.0
         score = np.where(usable, sign * perimeter[:, cols], np.inf)
-        outcomes[j] = sign * score.min(axis=1)
-    return outcomes
+        cut.outcomes[j] = sign * score.min(axis=1)
 
 
 class _Topology:
@@ -428,9 +462,9 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     keys = {g: _landmark_key(lm.girths[g]) for g in wanted}
     refused = {}  # girth -> {kind: first error}; a degenerate normal outranks a degenerate section
     for c in range(0, n, CHUNK):
-        for cut in cuts:
-            outs = _measure_cut(pts[c : c + CHUNK], topology, [lm.girths[g] for g in cut], lm.regions, names, c,
-                                [keys[g] for g in cut])
+        chunk = _measure_cuts(pts[c : c + CHUNK], topology, [([lm.girths[g] for g in cut], [keys[g] for g in cut])
+                                                              for cut in cuts], lm.regions, names, c)
+        for cut, outs in zip(cuts, chunk):
             for g, out in zip(cut, outs):
                 if isinstance(out, tuple):
                     refused.setdefault(g, {}).setdefault(*out)

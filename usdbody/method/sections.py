@@ -160,6 +160,36 @@ class SectionPoints:
         return np.diff(self.bounds)
 
 
+@dataclass(frozen=True)
+class Crossings:
+    """The crossing nodes of one cut of many bodies at many levels: one per edge crossing a plane,
+    sorted by group (section b*K + k), then edge.
+
+    group, edge : (n,) int64, edge a position in the cut's edge list; uv : (n, 2) in-plane
+    coordinates relative to the section's seed; corners : _EdgeCorners of the cut's edges;
+    n_groups : B*K.
+    """
+
+    group: np.ndarray
+    edge: np.ndarray
+    uv: np.ndarray
+    corners: "_EdgeCorners"
+    n_groups: int
+
+
+def crossings(points, mesh: RegionMesh, normals, levels, seeds, h=None, band: Band | None = None) -> Crossings:
+    """The Crossings of many bodies' planes with a region (arguments as :func:`section_points`)."""
+    n_b, n_k = levels.shape
+    if h is None:
+        h = heights(points, normals)
+    if band is not None:
+        a, b, corners = band.a, band.b, band.corners
+    else:
+        a, b, corners = _spanning_edges(mesh, h, levels)
+    group, edge, uv = _crossings(points, h, a, b, normals, levels, seeds)
+    return Crossings(group, edge, uv, corners, n_b * n_k)
+
+
 def section_points(points, mesh: RegionMesh, normals, levels, seeds, select_all=False, h=None,
                    band: Band | None = None) -> SectionPoints:
     """The section points of many bodies at many levels.
@@ -169,23 +199,41 @@ def section_points(points, mesh: RegionMesh, normals, levels, seeds, select_all=
     With select_all every loop of a section is kept instead. h : optional (B, n_vertices) from
     :func:`heights`; band : optional Band that holds for these bodies (a shortcut, same result).
     """
-    n_b, n_k = levels.shape
-    n_groups = n_b * n_k
-    if h is None:
-        h = heights(points, normals)
-    if band is not None:
-        a, b, corners = band.a, band.b, band.corners
-    else:
-        a, b, corners = _spanning_edges(mesh, h, levels)
-    group, edge, uv = _crossings(points, h, a, b, normals, levels, seeds)
+    return sections_of([crossings(points, mesh, normals, levels, seeds, h, band)], select_all)[0]
+
+
+def sections_of(cuts, select_all=False) -> list:
+    """The SectionPoints of each of several Crossings, their tape loops found in one go.
+
+    A loop lies in one section, so each cut gets the loops it gets alone; joining them pays the
+    fixed cost of the segment pairing and loop labelling once.
+    """
+    c = cuts[0] if len(cuts) == 1 else _join_crossings(cuts)
     if select_all:
-        group_open = np.zeros(n_groups, bool)
+        group, uv, group_open = c.group, c.uv, np.zeros(c.n_groups, bool)
     else:
-        chosen, group_open = _tape_loops(group, edge, uv, corners, n_groups)
-        group, uv = group[chosen], uv[chosen]
-    bounds = np.zeros(n_groups + 1, np.int64)
-    np.cumsum(np.bincount(group, minlength=n_groups), out=bounds[1:])
-    return SectionPoints(uv, bounds, group_open)
+        chosen, group_open = _tape_loops(c.group, c.edge, c.uv, c.corners, c.n_groups)
+        group, uv = c.group[chosen], c.uv[chosen]
+    bounds = np.zeros(c.n_groups + 1, np.int64)
+    np.cumsum(np.bincount(group, minlength=c.n_groups), out=bounds[1:])
+    if len(cuts) == 1:
+        return [SectionPoints(uv, bounds, group_open)]
+    out, g0 = [], 0
+    for cut in cuts:
+        b = bounds[g0 : g0 + cut.n_groups + 1]
+        out.append(SectionPoints(uv[b[0] : b[-1]], b - b[0], group_open[g0 : g0 + cut.n_groups]))
+        g0 += cut.n_groups
+    return out
+
+
+def _join_crossings(cuts) -> Crossings:
+    """One Crossings of several: groups and edges numbered on, cut after cut (so still sorted)."""
+    g_off = np.cumsum([0] + [c.n_groups for c in cuts])
+    e_off = np.cumsum([0] + [c.corners.count.size for c in cuts])
+    group = np.concatenate([c.group + g for c, g in zip(cuts, g_off.tolist())])
+    edge = np.concatenate([c.edge + e for c, e in zip(cuts, e_off.tolist())])
+    uv = np.concatenate([c.uv for c in cuts])
+    return Crossings(group, edge, uv, _EdgeCorners.joined([c.corners for c in cuts]), int(g_off[-1]))
 
 
 def _spanning_edges(mesh: RegionMesh, h, levels):
@@ -330,6 +378,29 @@ class _EdgeCorners:
         self.corner = np.argsort(corner_edge, kind="stable")
         self.manifold = bool(self.count.max(initial=0) <= 2)
 
+    @classmethod
+    def joined(cls, parts) -> "_EdgeCorners":
+        """The table of several tables' edges and corners, each numbered on after the previous
+        ones; cached while the parts (a run of bodies' bands) stay the same."""
+        key = tuple(id(p) for p in parts)
+        hit = _JOINED.get(key)
+        if hit is not None and all(a is b for a, b in zip(hit[0], parts)):
+            return hit[1]
+        j = cls.__new__(cls)
+        off = np.cumsum([0] + [p.n_corners for p in parts]).tolist()
+        j.n_corners = off[-1]
+        j.count = np.concatenate([p.count for p in parts])
+        j.start = np.concatenate([p.start + o for p, o in zip(parts, off)])
+        j.corner = np.concatenate([p.corner + o for p, o in zip(parts, off)])
+        j.manifold = all(p.manifold for p in parts)
+        if len(_JOINED) > 16:
+            _JOINED.clear()
+        _JOINED[key] = (tuple(parts), j)  # holding the parts keeps their ids theirs
+        return j
+
+
+_JOINED: dict = {}
+
 
 def chain_labels(s0, s1, first, second, longest=None):
     """Connected components of the section graph: (n_comp, label (n_nodes,) int).
@@ -386,34 +457,60 @@ def polygon_hulls(sp: SectionPoints) -> tuple:
     the centroid, so it is never a hull vertex. These agree with qhull to rounding (about 1e-15
     relative); groups of fewer than 3 points give (0, 0).
     """
-    n_groups = sp.bounds.size - 1
-    count = np.diff(sp.bounds)
+    return hulls_of([sp])[0]
+
+
+def hulls_of(sps) -> list:
+    """:func:`polygon_hulls` of each of several SectionPoints, struck together (each group's hull
+    depends on its own points only, so each gets what it gets alone)."""
+    counts = [np.diff(sp.bounds) for sp in sps]
+    count = counts[0] if len(sps) == 1 else np.concatenate(counts)
+    uv = sps[0].uv if len(sps) == 1 else np.concatenate([sp.uv for sp in sps])
+    n_groups = count.size
     group = np.repeat(np.arange(n_groups), count)
     perimeter, area = np.zeros(n_groups), np.zeros(n_groups)
-    uv = sp.uv
     keep = count[group] >= 3
-    if not keep.any():
-        return perimeter, area
-    if not keep.all():
-        group, uv = group[keep], uv[keep]
-    n = np.maximum(count, 1)
-    x = uv[:, 0] - (np.bincount(group, uv[:, 0], n_groups) / n)[group]
-    y = uv[:, 1] - (np.bincount(group, uv[:, 1], n_groups) / n)[group]
-    # By group, then angle (the groups' angles kept apart by 8 > 2 pi); coincident angles are
-    # points in line with the centroid, of which only the farthest can be a hull vertex.
-    order = np.argsort(group * 8.0 + np.arctan2(y, x))
-    x, y, group = x[order], y[order], group[order]
-    # Coincident points would hide a reflex vertex behind a zero-length edge.
-    dup = np.zeros(group.size, bool)
-    dup[1:] = (group[1:] == group[:-1]) & (np.abs(x[1:] - x[:-1]) < 1e-12) & (np.abs(y[1:] - y[:-1]) < 1e-12)
-    if dup.any():
-        x, y, group = x[~dup], y[~dup], group[~dup]
-    x, y, group, nxt = _strike_reflex(x, y, group)
-    perimeter += np.bincount(group, np.hypot(x[nxt] - x, y[nxt] - y), n_groups)
-    area += 0.5 * np.bincount(group, x * y[nxt] - x[nxt] * y, n_groups)
-    small = np.bincount(group, minlength=n_groups) < 3
-    perimeter[small], area[small] = 0.0, 0.0
-    return perimeter, area
+    if keep.any():
+        if not keep.all():
+            group, uv = group[keep], uv[keep]
+        n = np.maximum(count, 1)
+        x = uv[:, 0] - (np.bincount(group, uv[:, 0], n_groups) / n)[group]
+        y = uv[:, 1] - (np.bincount(group, uv[:, 1], n_groups) / n)[group]
+        order = _angle_order(x, y, group, counts)
+        x, y, group = x[order], y[order], group[order]
+        # Coincident points would hide a reflex vertex behind a zero-length edge.
+        dup = np.zeros(group.size, bool)
+        dup[1:] = (group[1:] == group[:-1]) & (np.abs(x[1:] - x[:-1]) < 1e-12) & (np.abs(y[1:] - y[:-1]) < 1e-12)
+        if dup.any():
+            x, y, group = x[~dup], y[~dup], group[~dup]
+        x, y, group, nxt = _strike_reflex(x, y, group)
+        perimeter += np.bincount(group, np.hypot(x[nxt] - x, y[nxt] - y), n_groups)
+        area += 0.5 * np.bincount(group, x * y[nxt] - x[nxt] * y, n_groups)
+        small = np.bincount(group, minlength=n_groups) < 3
+        perimeter[small], area[small] = 0.0, 0.0
+    if len(sps) == 1:
+        return [(perimeter, area)]
+    at = np.cumsum([0] + [c.size for c in counts]).tolist()
+    return [(perimeter[a:b], area[a:b]) for a, b in zip(at[:-1], at[1:])]
+
+
+def _angle_order(x, y, group, counts):
+    """The order (n,) of points x, y (n,) relative to their group's centroid, by group, then angle.
+
+    The groups' angles are kept apart by 8 > 2 pi; coincident angles are points in line with the
+    centroid, of which only the farthest can be a hull vertex. Each SectionPoints (its groups'
+    sizes in ``counts``) is sorted on its own group numbers, the keys it has alone.
+    """
+    angle = np.arctan2(y, x)
+    if len(counts) == 1:
+        return np.argsort(group * 8.0 + angle)
+    order = np.empty(group.size, np.int64)
+    at = g0 = 0
+    for c in counts:
+        m = int(c[c >= 3].sum())
+        order[at : at + m] = np.argsort((group[at : at + m] - g0) * 8.0 + angle[at : at + m]) + at
+        at, g0 = at + m, g0 + c.size
+    return order
 
 
 _FEW_REFLEX = 16  # with at most this many reflex vertices left, striking them in python is cheaper
