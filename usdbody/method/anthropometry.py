@@ -115,7 +115,8 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
             if needed:
                 raise ParameterError(f"hodgdon_fat_percent: {name} is required for the {needed} equation")
             return np.full(sexes.shape, np.nan)
-        return np.broadcast_to(np.asarray(v, np.float64), sexes.shape) / _CM_PER_INCH
+        v = np.asarray(v, np.float64)
+        return (v if v.shape == sexes.shape else np.broadcast_to(v, sexes.shape)) / _CM_PER_INCH
 
     h = inches("height_cm", height_cm, "female or male")
     neck = inches("neck_cm", neck_cm, "female or male")
@@ -123,7 +124,7 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
     hip = inches("hip_cm", hip_cm, "female" if female.any() else "")
     abdomen = inches("abdomen_cm", abdomen_cm, "male" if (~female).any() else "")
     span = np.where(female, waist + hip - neck, abdomen - neck)
-    if np.any(~(h > 0)) or np.any(~(span > 0)):
+    if not ((h > 0).all() and (span > 0).all()):
         i = int(np.nonzero(~(h > 0) | ~(span > 0))[0][0])
         what = "waist + hip - neck" if female[i] else "abdomen - neck"
         who = f"body {names[i]!r}" if names is not None else f"body {i}"
@@ -132,9 +133,14 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
             f"{what} = {span[i] * _CM_PER_INCH:.4g} cm; both must be > 0"
         )
     with np.errstate(invalid="ignore"):
-        women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
-        men = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
-    out = np.where(female, women, men)
+        if female.all():  # one sex: its equation alone gives the same values
+            out = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
+        elif not female.any():
+            out = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
+        else:
+            women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
+            men = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
+            out = np.where(female, women, men)
     return float(out[0]) if scalar and np.ndim(height_cm) == 0 else out
 
 
@@ -193,6 +199,13 @@ def _check_bodies(points, n_vertices, names):
     """points: (B, n, 3) array or sequence of (n, 3) -> (B, n, 3) float64, names (B,) tuple."""
     if isinstance(points, np.ndarray) and points.ndim == 2:
         points = points[None]
+    if isinstance(points, np.ndarray) and points.ndim == 3 and points.shape[1:] == (n_vertices, 3) and \
+            len(points) and (names is None or len(names) == len(points) and not isinstance(names, str)):
+        pts = np.asarray(points, np.float64)
+        # One sum is finite exactly when every coordinate is (an overflow only sends it to the check).
+        if np.isfinite(np.add.reduce(pts, axis=None)) or np.isfinite(pts).all():
+            return pts, (tuple(f"body_{i}" for i in range(len(pts))) if names is None
+                         else tuple(str(n) for n in names))
     bodies = [np.asarray(p, np.float64) for p in points]
     if names is None:
         names = tuple(f"body_{i}" for i in range(len(bodies)))
@@ -447,7 +460,7 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     topology = _topology(faces_counts, faces_indices, lm.n_vertices)
     wanted = GIRTH_NAMES if fields is None else _girths_for(fields, sexes)
     n = len(names)
-    cm = {f"{g}_cm": np.full(n, np.nan) for g in GIRTH_NAMES}
+    cm = dict(zip((f"{g}_cm" for g in GIRTH_NAMES), np.full((len(GIRTH_NAMES), n), np.nan)))  # rows of one array
     # Girths on the same region with the up axis as normal are cut together.
     cuts, shared = [], {}
     for g in wanted:

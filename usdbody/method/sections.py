@@ -523,19 +523,22 @@ def _strike_reflex(x, y, group):
     The last passes strike a few vertices each (a dent peels from both ends); they run in python
     on the vertices next to the struck ones, the only ones whose turn can change.
     """
+    xy = np.stack([x, y], axis=1)  # one gather and one compress per pass instead of two
     while True:
         nxt, prv = _ring_links(group)
-        turn = (x - x[prv]) * (y[nxt] - y) - (y - y[prv]) * (x[nxt] - x)
+        d_in = xy - xy[prv]
+        d_out = xy[nxt] - xy
+        turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
         convex = turn >= 0
         if convex.all():
-            return x, y, group, nxt
+            return xy[:, 0], xy[:, 1], group, nxt
         strike = np.flatnonzero(~convex)
         if strike.size <= _FEW_REFLEX:
-            alive = np.ones(x.size, bool)
-            alive[_strike_rest(x, y, nxt, prv, strike.tolist())] = False
-            x, y, group = x[alive], y[alive], group[alive]
-            return x, y, group, _ring_links(group)[0]
-        x, y, group = x[convex], y[convex], group[convex]
+            alive = np.ones(group.size, bool)
+            alive[_strike_rest(xy[:, 0], xy[:, 1], nxt, prv, strike.tolist())] = False
+            xy, group = xy[alive], group[alive]
+            return xy[:, 0], xy[:, 1], group, _ring_links(group)[0]
+        xy, group = xy[convex], group[convex]
 
 
 def _ring_links(group):
