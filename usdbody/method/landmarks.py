@@ -133,8 +133,8 @@ class GirthLandmark:
         """(B, 3) the (weighted) mean of vertex set ``f`` on bodies points (B, n, 3)."""
         idx = getattr(self, f)
         if f in self.weights:
-            return np.einsum("k,bkc->bc", self.weights[f], points[:, idx])
-        return np.add.reduce(points[:, idx], axis=1) / idx.size  # ndarray.mean's sum and division, less overhead
+            return np.einsum("k,bkc->bc", self.weights[f], points.take(idx, axis=1))
+        return np.add.reduce(points.take(idx, axis=1), axis=1) / idx.size  # ndarray.mean's sum and division
 
     def to_dict(self) -> dict:
         normal = "up" if self.uses_up_normal else {"from": self.normal_from.tolist(), "to": self.normal_to.tolist()}

@@ -104,7 +104,7 @@ class Band:
     """
 
     def __init__(self, mesh: RegionMesh, h, lo, hi, margin=BAND_MARGIN):
-        hv = h[:, mesh.vertices]
+        hv = h.take(mesh.vertices, axis=1)
         up = np.zeros(int(mesh.vertices.max()) + 1, bool)
         down = np.zeros_like(up)
         up[mesh.vertices] = np.all(hv >= hi + margin, axis=0)
@@ -121,9 +121,9 @@ class Band:
 
     def holds(self, h, lo, hi) -> bool:
         """h (B, n_vertices), lo, hi (B, 1): does every body keep its crossings inside the band?"""
-        if self.upper.size and not np.all(h[:, self.upper].min(axis=1) >= hi[:, 0]):
+        if self.upper.size and not np.all(h.take(self.upper, axis=1).min(axis=1) >= hi[:, 0]):
             return False
-        return not (self.lower.size and not np.all(h[:, self.lower].max(axis=1) < lo[:, 0]))
+        return not (self.lower.size and not np.all(h.take(self.lower, axis=1).max(axis=1) < lo[:, 0]))
 
 
 def band_for(mesh: RegionMesh, key, h, lo, hi):
@@ -213,7 +213,7 @@ def sections_of(cuts, select_all=False) -> list:
         group, uv, group_open = c.group, c.uv, np.zeros(c.n_groups, bool)
     else:
         chosen, group_open = _tape_loops(c.group, c.edge, c.uv, c.corners, c.n_groups)
-        group, uv = c.group[chosen], c.uv[chosen]
+        group, uv = c.group[chosen], c.uv.compress(chosen, axis=0)
     bounds = np.zeros(c.n_groups + 1, np.int64)
     np.cumsum(np.bincount(group, minlength=c.n_groups), out=bounds[1:])
     if len(cuts) == 1:
@@ -240,7 +240,7 @@ def _spanning_edges(mesh: RegionMesh, h, levels):
     """The edges of ``mesh`` spanning some body's range of levels: endpoint vertices a, b (E,) and
     their _EdgeCorners. Only these can cross a plane; cutting just them keeps the (B, K, E) work
     proportional to the band being searched, not the region."""
-    ha, hb = h[:, mesh.edge_a], h[:, mesh.edge_b]
+    ha, hb = h.take(mesh.edge_a, axis=1), h.take(mesh.edge_b, axis=1)
     lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
     cand = np.flatnonzero(np.any((np.maximum(ha, hb) >= lo) & (np.minimum(ha, hb) < hi), axis=0))
     remap = np.full(mesh.edge_a.size, -1, np.int64)
@@ -264,11 +264,12 @@ def _crossings(points, h, a, b, normals, levels, seeds):
         group, edge = np.divmod(np.flatnonzero((ha >= above) != (hb >= above)), n_e)  # (K, E) cut
         ha, hb = ha[edge], hb[edge]
         t = (lev[group] - ha) / (hb - ha)
-        pa = p0[a[edge]]
-        xyz = pa + t[:, None] * (p0[b[edge]] - pa)
+        # (take gathers rows several times faster than fancy indexing does)
+        pa = p0.take(a[edge], axis=0)
+        xyz = pa + t[:, None] * (p0.take(b[edge], axis=0) - pa)
         # One einsum for u and v: it sums each product triple as the batch's "nc,nc->n" does.
-        return group, edge, np.einsum("nc,jc->nj", xyz - seeds[0][group], _basis_one(normals[0]))
-    ha, hb = h[:, a], h[:, b]  # (B, E)
+        return group, edge, np.einsum("nc,jc->nj", xyz - seeds[0].take(group, axis=0), _basis_one(normals[0]))
+    ha, hb = h.take(a, axis=1), h.take(b, axis=1)  # (B, E)
     above = levels[:, :, None]
     # (B, K, E) with the edges innermost: long contiguous comparisons, nodes come out by group.
     group, edge = np.divmod(np.flatnonzero((ha[:, None, :] >= above) != (hb[:, None, :] >= above)), n_e)
@@ -276,11 +277,14 @@ def _crossings(points, h, a, b, normals, levels, seeds):
     at = body * n_e + edge
     ha, hb = ha.reshape(-1)[at], hb.reshape(-1)[at]
     t = (levels.reshape(-1)[group] - ha) / (hb - ha)
-    pa = points[body, a[edge]]
-    xyz = pa + t[:, None] * (points[body, b[edge]] - pa)
+    flat = points.reshape(-1, 3)
+    at = body * points.shape[1]
+    pa = flat.take(at + a[edge], axis=0)
+    xyz = pa + t[:, None] * (flat.take(at + b[edge], axis=0) - pa)
     u_ax, v_ax = plane_basis(normals)
-    rel = xyz - seeds.reshape(-1, 3)[group]
-    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax[body]), np.einsum("nc,nc->n", rel, v_ax[body])], 1)
+    rel = xyz - seeds.reshape(-1, 3).take(group, axis=0)
+    uv = np.stack([np.einsum("nc,nc->n", rel, u_ax.take(body, axis=0)),
+                   np.einsum("nc,nc->n", rel, v_ax.take(body, axis=0))], 1)
     return group, edge, uv
 
 
@@ -342,7 +346,8 @@ def _tape_loops(group, edge, uv, corners, n_groups):
     else:
         n_comp, label = _scipy_labels(s0, s1, n_nodes)
     # Ray casting from the seed along +u: a loop around the seed is crossed an odd number of times.
-    u0, v0, u1, v1 = uv[s0, 0], uv[s0, 1], uv[s1, 0], uv[s1, 1]
+    e0, e1 = uv.take(s0, axis=0), uv.take(s1, axis=0)
+    u0, v0, u1, v1 = e0[:, 0], e0[:, 1], e1[:, 0], e1[:, 1]
     straddle = (v0 > 0) != (v1 > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         u_hit = u0 + (0.0 - v0) * (u1 - u0) / (v1 - v0)
@@ -472,7 +477,7 @@ def hulls_of(sps) -> list:
     keep = count[group] >= 3
     if keep.any():
         if not keep.all():
-            group, uv = group[keep], uv[keep]
+            group, uv = group[keep], uv.compress(keep, axis=0)
         n = np.maximum(count, 1)
         x = uv[:, 0] - (np.bincount(group, uv[:, 0], n_groups) / n)[group]
         y = uv[:, 1] - (np.bincount(group, uv[:, 1], n_groups) / n)[group]
@@ -526,8 +531,8 @@ def _strike_reflex(x, y, group):
     xy = np.stack([x, y], axis=1)  # one gather and one compress per pass instead of two
     while True:
         nxt, prv = _ring_links(group)
-        d_in = xy - xy[prv]
-        d_out = xy[nxt] - xy
+        d_in = xy - xy.take(prv, axis=0)
+        d_out = xy.take(nxt, axis=0) - xy
         turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
         convex = turn >= 0
         if convex.all():
@@ -536,9 +541,9 @@ def _strike_reflex(x, y, group):
         if strike.size <= _FEW_REFLEX:
             alive = np.ones(group.size, bool)
             alive[_strike_rest(xy[:, 0], xy[:, 1], nxt, prv, strike.tolist())] = False
-            xy, group = xy[alive], group[alive]
+            xy, group = xy.compress(alive, axis=0), group[alive]
             return xy[:, 0], xy[:, 1], group, _ring_links(group)[0]
-        xy, group = xy[convex], group[convex]
+        xy, group = xy.compress(convex, axis=0), group[convex]
 
 
 def _ring_links(group):
