@@ -535,9 +535,9 @@ def _strike_reflex(x, y, group):
         d_out = xy.take(nxt, axis=0) - xy
         turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
         convex = turn >= 0
-        if convex.all():
-            return xy[:, 0], xy[:, 1], group, nxt
         strike = np.flatnonzero(~convex)
+        if strike.size == 0:
+            return xy[:, 0], xy[:, 1], group, nxt
         if strike.size <= _FEW_REFLEX:
             alive = np.ones(group.size, bool)
             alive[_strike_rest(xy[:, 0], xy[:, 1], nxt, prv, strike.tolist())] = False
@@ -550,8 +550,9 @@ def _ring_links(group):
     """nxt, prv (n,) int64: each point's successor and predecessor in its group's ring, for groups
     (n,) contiguous."""
     brk = np.flatnonzero(group[1:] != group[:-1])
-    starts = np.concatenate([[0], brk + 1])
-    ends = np.concatenate([brk, [group.size - 1]])
+    bounds = np.empty(brk.size + 2, np.int64)  # -1, each group's last point: ends bounds[1:], starts bounds[:-1] + 1
+    bounds[0], bounds[1:-1], bounds[-1] = -1, brk, group.size - 1
+    starts, ends = bounds[:-1] + 1, bounds[1:]
     nxt = np.arange(1, group.size + 1)
     nxt[ends] = starts
     prv = np.arange(-1, group.size - 1)
