@@ -329,8 +329,10 @@ def _argsort_distinct(key, bound):
     if bound > 1 << (62 - bits):
         return np.argsort(key)
     packed = (key << bits) | np.arange(n)
+    if bound <= 1 << (31 - bits):  # fits int32, which sorts about twice as fast
+        packed = packed.astype(np.int32)
     packed.sort()
-    return packed & ((1 << bits) - 1)
+    return (packed & ((1 << bits) - 1)).astype(np.int64, copy=False)
 
 
 def _tape_loops(group, edge, uv, corners, n_groups):
