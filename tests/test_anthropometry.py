@@ -307,3 +307,21 @@ def test_loop_running_into_an_excluded_part_is_flagged_open():
                np.array([[-0.05, 0.05]]), np.zeros((1, 2, 3)))
     assert sec.open.tolist() == [[False, True]]
     assert sec.perimeter[0, 1] < sec.perimeter[0, 0]
+
+
+def test_one_body_at_a_time_measures_as_the_batch(mh):
+    """Measuring bodies one by one (as `modify` measures each variant, its own fast path) gives the
+    batch's values, for all fields and for the model's few: to rounding, as the hulls' angle keys
+    (group * 8 + angle) of a batch's later groups are coarser and may order two near-equal angles
+    the other way round, summing the same perimeter in another order."""
+    bodies, c, f = mh
+    pts = bodies([dict(gender=0.0, weight=0.3), dict(gender=1.0, weight=0.7, muscle=0.8),
+                  dict(gender=0.0, weight=0.9, height=0.2)])
+    sexes = ("female", "male", "female")
+    for fields in (None, ("fat_percent", "hip_waist_ratio", "stature_cm")):
+        batch = measure(pts, c, f, sexes, fields=fields)
+        for i, sex in enumerate(sexes):
+            one = measure(pts[i], c, f, sex, fields=fields)
+            for name in fields or MEASUREMENT_FIELDS:  # a mixed batch measures more girths than one body needs
+                a, b = one.column(name)[0], batch.column(name)[i]
+                assert abs(a - b) <= 1e-14 * abs(b) or (np.isnan(a) and np.isnan(b)), (i, name, a, b)

@@ -1,6 +1,7 @@
 """The fast paths of usdbody.method.sections against their references: numpy hulls against qhull, chain
-labels against scipy's connected components, a cached band against cutting the whole region, and
-measuring some fields against measuring all."""
+labels against scipy's connected components, a cached band against cutting the whole region,
+measuring some fields against measuring all, one body's cut against the batch's, cuts joined
+against each alone, the hulls' python tail against numpy passes, and the packed sort against argsort."""
 
 from __future__ import annotations
 
@@ -12,13 +13,17 @@ from scipy.spatial import ConvexHull
 
 from usdbody.method.anthropometry import MEASUREMENT_FIELDS, measure
 from usdbody.method.landmarks import load_landmarks
+from usdbody.method import sections
 from usdbody.method.sections import (
     SectionPoints,
     chain_labels,
+    crossings,
     heights,
+    hulls_of,
     polygon_hulls,
     region_mesh,
     section_points,
+    sections_of,
     Band,
 )
 
@@ -159,3 +164,124 @@ def test_numpy_hulls_are_qhulls_on_body_sections(women):
             assert abs(area[k] - hull.volume) <= 1e-11 * hull.volume, (name, k)
             checked += 1
     assert checked > 400
+
+
+def _same_sections(a, b):
+    return np.array_equal(a.uv, b.uv) and np.array_equal(a.bounds, b.bounds) and np.array_equal(a.open, b.open)
+
+
+def _group(sp, g):
+    """SectionPoints of group g of sp alone."""
+    lo, hi = sp.bounds[g], sp.bounds[g + 1]
+    return SectionPoints(sp.uv[lo:hi], np.array([0, hi - lo]), sp.open[g : g + 1])
+
+
+def test_one_body_cuts_are_the_batch_cuts(women):
+    """Cutting bodies one at a time (its own code path: no body index) gives, section by section,
+    the points of cutting them together, bit for bit, with and without a band; and their hulls are
+    qhull's."""
+    from usdbody.method.anthropometry import _girth_planes
+
+    template, bodies = women
+    lm = load_landmarks()
+    pts = bodies.points[:6]
+    checked = 0
+    for name, g in lm.girths.items():
+        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
+        normals, levels, seeds = _girth_planes(pts, g)
+        h = heights(pts, normals)
+        lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
+        band = Band(mesh, h, lo, hi)
+        batch = section_points(pts, mesh, normals, levels, seeds)
+        per_batch, _ = polygon_hulls(batch)
+        n_k = levels.shape[1]
+        for i in range(pts.shape[0]):
+            one = [section_points(pts[i : i + 1], mesh, normals[i : i + 1], levels[i : i + 1], seeds[i : i + 1],
+                                  h=h[i : i + 1], band=b) for b in (None, band)]
+            assert _same_sections(one[0], one[1]), name
+            per_one, _ = polygon_hulls(one[0])
+            for k in range(n_k):
+                assert _same_sections(_group(one[0], k), _group(batch, i * n_k + k)), (name, i, k)
+                assert per_one[k] == per_batch[i * n_k + k]
+                a, b = one[0].bounds[k], one[0].bounds[k + 1]
+                if b - a >= 3:
+                    hull = ConvexHull(one[0].uv[a:b])
+                    assert abs(per_one[k] - hull.area) <= 1e-12 * hull.area, (name, i, k)
+                    checked += 1
+    assert checked > 300
+
+
+def test_joined_cuts_are_each_cut_alone(women):
+    """Sections and hulls of several cuts found together (as measuring a body's girths does) are
+    each cut's alone, bit for bit."""
+    from usdbody.method.anthropometry import _girth_planes
+
+    template, bodies = women
+    lm = load_landmarks()
+    for pts in (bodies.points[3:4], bodies.points[:5]):
+        cuts = []
+        for name in ("neck", "hip", "upper_arm", "waist"):
+            g = lm.girths[name]
+            mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
+            cuts.append(crossings(pts, mesh, *_girth_planes(pts, g)))
+        together = sections_of(cuts)
+        alone = [sections_of([c])[0] for c in cuts]
+        assert all(_same_sections(a, b) for a, b in zip(together, alone))
+        for (p, a), sp in zip(hulls_of(together), alone):
+            p1, a1 = polygon_hulls(sp)
+            assert np.array_equal(p, p1) and np.array_equal(a, a1)
+
+
+@pytest.mark.parametrize("few", [0, 4, 1000000])
+def test_hulls_python_tail_strikes_as_numpy_passes(women, monkeypatch, few):
+    """The last passes of the hull, struck one vertex at a time in python, end where numpy passes
+    to the end do (few=0), on awkward point sets and on body sections."""
+    from usdbody.method.anthropometry import _girth_planes
+
+    template, bodies = women
+    lm = load_landmarks()
+    sets = [_groups(np.random.default_rng(seed), 80) for seed in range(4)]
+    sets += [SectionPoints(np.round(sp.uv * 40) / 40, sp.bounds, sp.open) for sp in sets]  # exact collinear runs
+    for name in ("hip", "chest", "thigh"):
+        g = lm.girths[name]
+        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
+        sets.append(section_points(bodies.points[:4], mesh, *_girth_planes(bodies.points[:4], g)))
+    default = [polygon_hulls(sp) for sp in sets]
+    monkeypatch.setattr(sections, "_FEW_REFLEX", few)
+    for sp, (p, a) in zip(sets, default):
+        p1, a1 = polygon_hulls(sp)
+        assert np.array_equal(p, p1) and np.array_equal(a, a1)
+
+
+def test_packed_sort_is_argsort():
+    rng = np.random.default_rng(3)
+    for n, bound in ((1, 5), (7, 10), (3000, 200_000), (3000, 1 << 40), (50, 1 << 60)):
+        key = rng.choice(bound, size=n, replace=False) if bound < 1 << 20 else \
+            np.unique(rng.integers(0, bound, size=n, dtype=np.int64))
+        rng.shuffle(key)
+        perm = sections._argsort_distinct(key, bound)
+        assert perm.dtype == np.int64 and np.array_equal(perm, np.argsort(key)), (n, bound)
+
+
+def test_chain_labels_bounded_by_the_longest_component():
+    rng = np.random.default_rng(4)
+    # Cycles of lengths 3..9 over shuffled node ids: doubling up to the longest one is enough.
+    lengths = rng.integers(3, 10, size=40)
+    ids = rng.permutation(int(lengths.sum()))
+    segs, at = [], 0
+    for m in lengths:
+        ring = ids[at : at + m]
+        segs += list(zip(ring, np.roll(ring, -1)))
+        at += m
+    s0, s1 = np.array(segs).T
+    inc = [[] for _ in range(at)]
+    for i, (a, b) in enumerate(zip(s0, s1)):
+        inc[a].append(i)
+        inc[b].append(i)
+    first = np.array([x[0] for x in inc])
+    second = np.array([x[1] for x in inc])
+    n, label = chain_labels(s0, s1, first, second)
+    n_b, label_b = chain_labels(s0, s1, first, second, longest=int(lengths.max()))
+    graph = coo_matrix((np.ones(s0.size), (s0, s1)), shape=(at, at))
+    n_ref, ref = connected_components(graph, directed=False)
+    assert n == n_b == n_ref == lengths.size and np.array_equal(label, ref) and np.array_equal(label_b, ref)
