@@ -258,17 +258,21 @@ def _girth_planes(points, lm: GirthLandmark):
     b = lm.set_mean(points, "to_vertices")
     fr = lm.level_fractions
     centres = a[:, None] + fr[None, :, None] * (b - a)[:, None]  # (B, K, 3)
-    if lm.uses_up_normal:
+    up = lm.uses_up_normal
+    if up:
         normals = np.empty_like(a)
         normals[:] = UP
     else:
         normals = lm.set_mean(points, "normal_to") - lm.set_mean(points, "normal_from")
         with np.errstate(invalid="ignore", divide="ignore"):  # coinciding vertices: _measure_girth says so
             normals /= np.sqrt(np.add.reduce(normals * normals, axis=1, keepdims=True))  # np.linalg.norm's sum
-    levels = np.einsum("bkc,bc->bk", centres, normals)
+    # With the up axis a dot product is the y coordinate: the other products are zeros, so einsum's
+    # sum is y itself (up to the sign of a zero, which no comparison or sum downstream can see), as
+    # heights() already has it.
+    levels = centres[:, :, 1].copy() if up else np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
         s = lm.set_mean(points, "seed")  # (B, 3)
-        off = np.einsum("bc,bc->b", s, normals)[:, None] - levels  # (B, K)
+        off = (s[:, 1] if up else np.einsum("bc,bc->b", s, normals))[:, None] - levels  # (B, K)
         seeds = s[:, None, :] - off[..., None] * normals[:, None, :]
     else:
         seeds = centres

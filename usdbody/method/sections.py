@@ -356,7 +356,8 @@ def _tape_loops(group, edge, uv, corners, n_groups):
     hits = np.bincount(label[s0[straddle & (u_hit > 0)]], minlength=n_comp)
     outside = (hits & 1) == 0
     dist = np.full(n_comp, np.inf)
-    np.minimum.at(dist, label, np.einsum("nc,nc->n", uv, uv))
+    u, v = uv[:, 0], uv[:, 1]
+    np.minimum.at(dist, label, u * u + v * v)  # einsum's sum of two products, without its cost
     comp_group = np.zeros(n_comp, np.int64)
     comp_group[label] = group
     order = np.lexsort((dist, outside, comp_group))
