@@ -104,25 +104,26 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
     names : optional (n,) body names for error messages. Returns a float for one body, else (n,) float64.
     """
     scalar = isinstance(sex, str)
-    sexes = np.array([sex] if scalar else list(sex), dtype=object)
+    sexes = [sex] if scalar else list(sex)
     bad = [s for s in sexes if s not in SEXES]
     if bad:
         raise ParameterError(f"hodgdon_fat_percent: sex {bad[0]!r} is not one of {list(SEXES)}")
-    female = sexes == "female"
+    female = np.array([s == "female" for s in sexes], bool)
+    shape, any_female, any_male = female.shape, bool(female.any()), not female.all()
 
     def inches(name, v, needed):
         if v is None:
             if needed:
                 raise ParameterError(f"hodgdon_fat_percent: {name} is required for the {needed} equation")
-            return np.full(sexes.shape, np.nan)
+            return np.full(shape, np.nan)
         v = np.asarray(v, np.float64)
-        return (v if v.shape == sexes.shape else np.broadcast_to(v, sexes.shape)) / _CM_PER_INCH
+        return (v if v.shape == shape else np.broadcast_to(v, shape)) / _CM_PER_INCH
 
     h = inches("height_cm", height_cm, "female or male")
     neck = inches("neck_cm", neck_cm, "female or male")
-    waist = inches("waist_cm", waist_cm, "female" if female.any() else "")
-    hip = inches("hip_cm", hip_cm, "female" if female.any() else "")
-    abdomen = inches("abdomen_cm", abdomen_cm, "male" if (~female).any() else "")
+    waist = inches("waist_cm", waist_cm, "female" if any_female else "")
+    hip = inches("hip_cm", hip_cm, "female" if any_female else "")
+    abdomen = inches("abdomen_cm", abdomen_cm, "male" if any_male else "")
     span = np.where(female, waist + hip - neck, abdomen - neck)
     if not ((h > 0).all() and (span > 0).all()):
         i = int(np.nonzero(~(h > 0) | ~(span > 0))[0][0])
@@ -133,9 +134,9 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
             f"{what} = {span[i] * _CM_PER_INCH:.4g} cm; both must be > 0"
         )
     with np.errstate(invalid="ignore"):
-        if female.all():  # one sex: its equation alone gives the same values
+        if not any_male:  # one sex: its equation alone gives the same values
             out = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
-        elif not female.any():
+        elif not any_female:
             out = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
         else:
             women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
