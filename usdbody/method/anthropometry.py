@@ -10,7 +10,7 @@ from ..errors import InputError, ParameterError, TopologyError
 from ..types import SEXES
 from .landmarks import GIRTH_NAMES, GirthLandmark, load_landmarks
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
-from .sections import band_for, heights, polygon_hulls, section_points
+from .sections import band_for, crossings, heights, hulls_of, polygon_hulls, section_points, sections_of
 
 MEASUREMENT_FIELDS = (
     "stature_cm",
@@ -104,26 +104,28 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
     names : optional (n,) body names for error messages. Returns a float for one body, else (n,) float64.
     """
     scalar = isinstance(sex, str)
-    sexes = np.array([sex] if scalar else list(sex), dtype=object)
+    sexes = [sex] if scalar else list(sex)
     bad = [s for s in sexes if s not in SEXES]
     if bad:
         raise ParameterError(f"hodgdon_fat_percent: sex {bad[0]!r} is not one of {list(SEXES)}")
-    female = sexes == "female"
+    female = np.array([s == "female" for s in sexes], bool)
+    shape, any_female, any_male = female.shape, bool(female.any()), not female.all()
 
     def inches(name, v, needed):
         if v is None:
             if needed:
                 raise ParameterError(f"hodgdon_fat_percent: {name} is required for the {needed} equation")
-            return np.full(sexes.shape, np.nan)
-        return np.broadcast_to(np.asarray(v, np.float64), sexes.shape) / _CM_PER_INCH
+            return np.full(shape, np.nan)
+        v = np.asarray(v, np.float64)
+        return (v if v.shape == shape else np.broadcast_to(v, shape)) / _CM_PER_INCH
 
     h = inches("height_cm", height_cm, "female or male")
     neck = inches("neck_cm", neck_cm, "female or male")
-    waist = inches("waist_cm", waist_cm, "female" if female.any() else "")
-    hip = inches("hip_cm", hip_cm, "female" if female.any() else "")
-    abdomen = inches("abdomen_cm", abdomen_cm, "male" if (~female).any() else "")
+    waist = inches("waist_cm", waist_cm, "female" if any_female else "")
+    hip = inches("hip_cm", hip_cm, "female" if any_female else "")
+    abdomen = inches("abdomen_cm", abdomen_cm, "male" if any_male else "")
     span = np.where(female, waist + hip - neck, abdomen - neck)
-    if np.any(~(h > 0)) or np.any(~(span > 0)):
+    if not ((h > 0).all() and (span > 0).all()):
         i = int(np.nonzero(~(h > 0) | ~(span > 0))[0][0])
         what = "waist + hip - neck" if female[i] else "abdomen - neck"
         who = f"body {names[i]!r}" if names is not None else f"body {i}"
@@ -132,9 +134,14 @@ def hodgdon_fat_percent(sex, height_cm, neck_cm, waist_cm=None, hip_cm=None, abd
             f"{what} = {span[i] * _CM_PER_INCH:.4g} cm; both must be > 0"
         )
     with np.errstate(invalid="ignore"):
-        women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
-        men = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
-    out = np.where(female, women, men)
+        if not any_male:  # one sex: its equation alone gives the same values
+            out = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
+        elif not any_female:
+            out = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
+        else:
+            women = 163.205 * np.log10(span) - 97.684 * np.log10(h) - 78.387
+            men = 86.010 * np.log10(span) - 70.041 * np.log10(h) + 36.76
+            out = np.where(female, women, men)
     return float(out[0]) if scalar and np.ndim(height_cm) == 0 else out
 
 
@@ -193,6 +200,13 @@ def _check_bodies(points, n_vertices, names):
     """points: (B, n, 3) array or sequence of (n, 3) -> (B, n, 3) float64, names (B,) tuple."""
     if isinstance(points, np.ndarray) and points.ndim == 2:
         points = points[None]
+    if isinstance(points, np.ndarray) and points.ndim == 3 and points.shape[1:] == (n_vertices, 3) and \
+            len(points) and (names is None or len(names) == len(points) and not isinstance(names, str)):
+        pts = np.asarray(points, np.float64)
+        # One sum is finite exactly when every coordinate is (an overflow only sends it to the check).
+        if np.isfinite(np.add.reduce(pts, axis=None)) or np.isfinite(pts).all():
+            return pts, (tuple(f"body_{i}" for i in range(len(pts))) if names is None
+                         else tuple(str(n) for n in names))
     bodies = [np.asarray(p, np.float64) for p in points]
     if names is None:
         names = tuple(f"body_{i}" for i in range(len(bodies)))
@@ -243,18 +257,23 @@ def _girth_planes(points, lm: GirthLandmark):
     """Planes of one landmark on B bodies: normals (B, 3), levels (B, K), seeds (B, K, 3)."""
     a = lm.set_mean(points, "from_vertices")
     b = lm.set_mean(points, "to_vertices")
-    fr = np.linspace(lm.fractions[0], lm.fractions[1], int(lm.samples))
+    fr = lm.level_fractions
     centres = a[:, None] + fr[None, :, None] * (b - a)[:, None]  # (B, K, 3)
-    if lm.uses_up_normal:
-        normals = np.broadcast_to(UP, a.shape).copy()
+    up = lm.uses_up_normal
+    if up:
+        normals = np.empty_like(a)
+        normals[:] = UP
     else:
         normals = lm.set_mean(points, "normal_to") - lm.set_mean(points, "normal_from")
         with np.errstate(invalid="ignore", divide="ignore"):  # coinciding vertices: _measure_girth says so
-            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    levels = np.einsum("bkc,bc->bk", centres, normals)
+            normals /= np.sqrt(np.add.reduce(normals * normals, axis=1, keepdims=True))  # np.linalg.norm's sum
+    # With the up axis a dot product is the y coordinate: the other products are zeros, so einsum's
+    # sum is y itself (up to the sign of a zero, which no comparison or sum downstream can see), as
+    # heights() already has it.
+    levels = centres[:, :, 1].copy() if up else np.einsum("bkc,bc->bk", centres, normals)
     if lm.seed.size:
         s = lm.set_mean(points, "seed")  # (B, 3)
-        off = np.einsum("bc,bc->b", s, normals)[:, None] - levels  # (B, K)
+        off = (s[:, 1] if up else np.einsum("bc,bc->b", s, normals))[:, None] - levels  # (B, K)
         seeds = s[:, None, :] - off[..., None] * normals[:, None, :]
     else:
         seeds = centres
@@ -284,49 +303,86 @@ def _measure_cut(points, topology, lms, regions, names, first, keys) -> list:
     Cutting the landmarks together gives each the sections it gets alone: a section's points and
     loops depend only on its own body and level.
     """
+    return _measure_cuts(points, topology, [(lms, keys)], regions, names, first)[0]
+
+
+def _measure_cuts(points, topology, cuts, regions, names, first) -> list:
+    """:func:`_measure_cut` of each (lms, keys) in ``cuts`` on the same B bodies: one list of
+    outcomes per cut. The cuts' loops and hulls are found together (each section's depend on
+    its own points only), paying their fixed cost once."""
+    planned = [_plan_cut(points, topology, lms, regions, names, first, keys) for lms, keys in cuts]
+    live = [c for c in planned if c.crossings is not None]
+    if live:
+        sps = sections_of([c.crossings for c in live])
+        for c, sp, (perimeter, area) in zip(live, sps, hulls_of(sps)):
+            _score_cut(c, sp, perimeter, area, names, first)
+    return [c.outcomes for c in planned]
+
+
+@dataclass(eq=False)
+class _PlannedCut:
+    """One cut under way: its landmarks, their planes (normals, levels, seeds) and outcomes so
+    far, the landmarks still live, and the Crossings of their levels (None: nothing to cut)."""
+
+    lms: list
+    planes: list
+    outcomes: list
+    live: list
+    crossings: object = None
+
+
+def _plan_cut(points, topology, lms, regions, names, first, keys) -> _PlannedCut:
+    """The planes of a cut's landmarks and the crossings of the live ones (see _measure_cut)."""
     planes = [_girth_planes(points, lm) for lm in lms]
     outcomes = [None] * len(lms)
     for j, (lm, (normals, _, _)) in enumerate(zip(lms, planes)):
-        if not np.all(np.isfinite(normals)):
+        if not lm.uses_up_normal and not np.isfinite(normals).all():
             i = int(np.nonzero(~np.isfinite(normals).all(axis=1))[0][0])
             outcomes[j] = ("normal", InputError(f"body {names[first + i]!r}: the {lm.name} plane's normal vertices "
                                                 f"coincide; expected two distinct vertex sets along the part"))
     live = [j for j in range(len(lms)) if outcomes[j] is None]
-    if not live:
-        return outcomes
-    normals = planes[live[0]][0]
-    levels = np.concatenate([planes[j][1] for j in live], axis=1)
-    seeds = np.concatenate([planes[j][2] for j in live], axis=1)
-    mesh = topology.region(lms[live[0]].region, regions[lms[live[0]].region])
-    h = heights(points, normals)
-    band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
-                    levels.max(axis=1, keepdims=True))
-    sp = section_points(points, mesh, normals, levels, seeds, h=h, band=band)
-    perimeter, area = polygon_hulls(sp)
-    n_b, n_all = levels.shape
+    cut = _PlannedCut(lms, planes, outcomes, live)
+    if live:
+        normals = planes[live[0]][0]
+        levels = planes[live[0]][1] if len(live) == 1 else np.concatenate([planes[j][1] for j in live], axis=1)
+        seeds = planes[live[0]][2] if len(live) == 1 else np.concatenate([planes[j][2] for j in live], axis=1)
+        mesh = topology.region(lms[live[0]].region, regions[lms[live[0]].region])
+        h = heights(points, normals)
+        band = band_for(mesh, tuple(keys[j] for j in live), h, levels.min(axis=1, keepdims=True),
+                        levels.max(axis=1, keepdims=True))
+        cut.crossings = crossings(points, mesh, normals, levels, seeds, h=h, band=band)
+    return cut
+
+
+def _score_cut(cut: _PlannedCut, sp, perimeter, area, names, first) -> None:
+    """Each live landmark's girth from its levels' hulls (or its refusal), into cut.outcomes."""
+    n_b = cut.planes[cut.live[0]][1].shape[0]
+    n_all = sp.open.size // n_b
+    # (B, K_all) views, group b*K_all + k of sp; each landmark owns a run of columns.
+    perimeter, area, is_open = (v.reshape(n_b, n_all) for v in (perimeter, area, sp.open))
     offset = 0
-    for j in live:
-        lm = lms[j]
-        n_k = planes[j][1].shape[1]
-        gid = np.arange(n_b)[:, None] * n_all + offset + np.arange(n_k)[None, :]  # (B, K) groups in sp
+    for j in cut.live:
+        lm = cut.lms[j]
+        n_k = cut.planes[j][1].shape[1]
+        cols = slice(offset, offset + n_k)
         offset += n_k
-        bad = area[gid] < _MIN_SECTION_AREA
+        bad = area[:, cols] < _MIN_SECTION_AREA
         if bad.any():
             i, k = (int(x[0]) for x in np.nonzero(bad))
-            outcomes[j] = ("section", InputError(
+            g = i * n_all + cols.start + k
+            cut.outcomes[j] = ("section", InputError(
                 f"body {names[first + i]!r}: the {lm.name} cross-section (plane {k + 1} of {lm.samples}, "
-                f"{int(sp.n_points[gid[i, k]])} points) encloses {area[gid[i, k]]:.3g} m^2; expected a closed "
+                f"{int(sp.n_points[g])} points) encloses {area[i, cols.start + k]:.3g} m^2; expected a closed "
                 f"section of area > {_MIN_SECTION_AREA:g} m^2 (is the body degenerate or not in the dress pose?)"
             ))
             continue
         # Levels where the loop runs into an excluded part (an arm at the armpit) are not a girth
         # of this part; they count only when no level of the search is closed.
-        is_open = sp.open[gid]
-        usable = ~is_open | ~np.any(~is_open, axis=1, keepdims=True)
+        closed = ~is_open[:, cols]
+        usable = closed | ~closed.any(axis=1, keepdims=True)
         sign = 1.0 if lm.pick == "min" else -1.0
-        score = np.where(usable, sign * perimeter[gid], np.inf)
-        outcomes[j] = sign * score.min(axis=1)
-    return outcomes
+        score = np.where(usable, sign * perimeter[:, cols], np.inf)
+        cut.outcomes[j] = sign * score.min(axis=1)
 
 
 class _Topology:
@@ -409,7 +465,7 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     topology = _topology(faces_counts, faces_indices, lm.n_vertices)
     wanted = GIRTH_NAMES if fields is None else _girths_for(fields, sexes)
     n = len(names)
-    cm = {f"{g}_cm": np.full(n, np.nan) for g in GIRTH_NAMES}
+    cm = dict(zip((f"{g}_cm" for g in GIRTH_NAMES), np.full((len(GIRTH_NAMES), n), np.nan)))  # rows of one array
     # Girths on the same region with the up axis as normal are cut together.
     cuts, shared = [], {}
     for g in wanted:
@@ -424,9 +480,9 @@ def measure(points, faces_counts, faces_indices, sexes, landmarks=None, names=No
     keys = {g: _landmark_key(lm.girths[g]) for g in wanted}
     refused = {}  # girth -> {kind: first error}; a degenerate normal outranks a degenerate section
     for c in range(0, n, CHUNK):
-        for cut in cuts:
-            outs = _measure_cut(pts[c : c + CHUNK], topology, [lm.girths[g] for g in cut], lm.regions, names, c,
-                                [keys[g] for g in cut])
+        chunk = _measure_cuts(pts[c : c + CHUNK], topology, [([lm.girths[g] for g in cut], [keys[g] for g in cut])
+                                                              for cut in cuts], lm.regions, names, c)
+        for cut, outs in zip(cuts, chunk):
             for g, out in zip(cut, outs):
                 if isinstance(out, tuple):
                     refused.setdefault(g, {}).setdefault(*out)
