@@ -65,14 +65,20 @@ def test_maps_are_cached_per_pca_and_template():
     assert point_maps(other, tpl) is not point_maps(pca, tpl)
 
 
-def test_modifier_steps_equal_the_models_own_modify(sample_template, female_set, female_model):
+@pytest.mark.parametrize("method", ["linear", "person"])
+def test_modifier_steps_equal_the_models_own_modify(sample_template, female_set, female_model, method):
     from usdbody.commands.rig import rig_loaded
+    from usdbody.method.model import BodyShapeModel
     from usdbody.method.modifier import BodyModifier
     from usdbody.usdio.bodies import LoadedBody
 
+    if method == "person":
+        female_model = BodyShapeModel(ranks=(3,)).fit(sample_template, female_set)  # identity terms on
+        assert female_model.person_ is not None and female_model.person_.k > 0
     i = female_set.names.index("female_007")
     rigged = rig_loaded(sample_template, LoadedBody("female_007", "female", female_set.points[i]))
     mod = BodyModifier(female_model, sample_template, rigged, "female")
+    assert mod._steps.steps is not None  # every change model is linear in the parameter change
     assert np.array_equal(mod.step_for(mod.source).points, rigged.points)
     for change in ({"fat_percent": 6.0}, {"hip_waist_ratio": -0.05}, {"stature_cm": 8.0}):
         target = mod.source + np.array([change.get(p, 0.0) for p in female_model.parameter_names])
@@ -80,3 +86,26 @@ def test_modifier_steps_equal_the_models_own_modify(sample_template, female_set,
         got = mod.step_for(target)
         assert np.abs(got.points - want.points).max() < 1e-12
         assert np.abs(got.joints - want.joints).max() < 1e-12
+
+
+def test_parameter_steps_equal_the_map_of_the_models_change_and_fall_back_when_not_linear():
+    from usdbody.method.decoder import ParameterSteps
+
+    tpl = synthetic_template(seed=6, n=700, regressor=True)
+    rng = np.random.default_rng(9)
+    bodies = tpl.points + rng.normal(scale=0.02, size=(16,) + tpl.points.shape)
+    pca = GroupedPCA(variance=0.95).fit(bvm.decompose(tpl, bodies))
+    maps = build_point_maps(pca, tpl)
+    k = len(pca.coefficient_names_)
+    slopes = rng.normal(size=(k, 3))
+    joints0 = tpl.rig.bind_positions
+    linear = ParameterSteps(maps, lambda dx: slopes @ dx, 3, tpl.points, joints0)
+    bent = ParameterSteps(maps, lambda dx: slopes @ (dx + 0.3 * dx**2), 3, tpl.points, joints0)
+    assert linear.steps is not None and bent.steps is None  # the check sees the curvature
+    for dx in (np.array([1.5, -2.0, 0.25]), np.array([0.0, 0.0, -4.0])):
+        want = maps.moved(tpl.points, joints0, slopes @ dx)
+        got = linear.at(dx)
+        assert np.abs(got[0] - want[0]).max() < 1e-12 and np.abs(got[1] - want[1]).max() < 1e-12
+        want = maps.moved(tpl.points, joints0, slopes @ (dx + 0.3 * dx**2))
+        got = bent.at(dx)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])

@@ -103,6 +103,42 @@ def build_point_maps(pca, template: Template) -> PointMaps:
     return PointMaps(tuple(blocks), np.concatenate(joints))
 
 
+class ParameterSteps:
+    """One body's points and joints as a function of its parameter change dx (p,).
+
+    Every change model of :class:`~usdbody.method.model.BodyShapeModel` (the paper's regression,
+    the person model, the pairs' change) moves a given body's coefficients linearly in dx, by
+    ``S dx`` with S (K, p) fixed for that body. The points then move by ``dx @ (S^T M)``: p
+    precomputed (n, 3) arrays, so each decode costs p multiply-adds instead of the full map's
+    products. A change model that fails the linearity check keeps the full map.
+
+    delta : function dx (p,) -> (K,) coefficient change ; maps : PointMaps ;
+    points (n, 3), joints (m, 3) : the body itself (dx = 0).
+    """
+
+    def __init__(self, maps: PointMaps, delta, n_params: int, points: np.ndarray, joints: np.ndarray):
+        self.maps, self.delta, self.points, self.joints = maps, delta, points, joints
+        slopes = np.array([delta(e) for e in np.eye(n_params)])  # (p, K): S^T
+        probe = np.linspace(1.0, -0.5, n_params)
+        want = delta(probe)
+        linear = np.allclose(probe @ slopes, want, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(want).max())))
+        self.steps = None
+        if linear:
+            still = np.zeros_like(points), np.zeros_like(joints)
+            self.steps = [maps.moved(*still, row) for row in slopes]  # per unit of each parameter
+
+    def at(self, dx: np.ndarray) -> tuple:
+        """(points (n, 3), joints (m, 3)) of the body moved by the parameter change dx (p,)."""
+        if self.steps is None:
+            return self.maps.moved(self.points, self.joints, self.delta(dx))
+        points, joints = self.points.copy(), self.joints.copy()
+        for d, (p, j) in zip(np.asarray(dx, dtype=np.float64).tolist(), self.steps):
+            if d:
+                points += d * p
+                joints += d * j
+        return points, joints
+
+
 _CACHE: "weakref.WeakKeyDictionary[Template, dict]" = weakref.WeakKeyDictionary()
 
 

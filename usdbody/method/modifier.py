@@ -9,7 +9,7 @@ import numpy as np
 
 from .anthropometry import measure
 from .bodyvector import rebind
-from .decoder import point_maps
+from .decoder import ParameterSteps, point_maps
 from ..errors import ComputationError, ParameterError
 from .model import BodyShapeModel, Shape
 from ..types import Template
@@ -121,23 +121,27 @@ class BodyModifier:
                                  f"(their fat % uses the {model_sexes[0]} Hodgdon equation); fit a {sex} model")
         self.model, self.template, self.rigged, self.sex = model, template, rigged, sex
         self.coefficients, self.residual = model.encode(template, rigged.points)
-        # Every variant and --exact step decodes this person: decoding is one linear map from the
-        # change of coefficients, starting from the body itself (so no change gives it back exactly).
-        self._maps = point_maps(model.pca_, template)
-        self._joints = model.decode(template, self.coefficients, self.residual).joints
         if source is None or isinstance(source, dict):
             measured = measure_params(model, template, rigged.points, sex)
             self.source = model.parameter_vector(source or {}, base=measured, what="--source")
         else:
             self.source = np.asarray(source, float)
+        # Every variant and --exact step decodes this person: a linear function of the parameter
+        # change, starting from the body itself (so no change gives it back exactly).
+        joints = model.decode(template, self.coefficients, self.residual).joints
+        self._steps = ParameterSteps(point_maps(model.pca_, template), self._delta, len(self.source),
+                                     rigged.points, joints)
+
+    def _delta(self, dx: np.ndarray) -> np.ndarray:
+        """(K,) the model's change of this body's coefficients for the parameter change dx (p,)."""
+        return self.model.delta(self.coefficients, self.source, self.source + dx)
 
     def step_for(self, requested: np.ndarray):
         """The model's own step to the request (p,): the Shape the blend-shape sliders give, before
         the ground contact is held. Equal to ``model.modify_encoded`` to rounding; its
         ``body_vector`` is None (nothing downstream of the modifier needs it)."""
         with np.errstate(over="ignore", invalid="ignore"):
-            dc = self.model.delta(self.coefficients, self.source, requested)
-            points, joints = self._maps.moved(self.rigged.points, self._joints, dc)
+            points, joints = self._steps.at(np.asarray(requested, dtype=np.float64) - self.source)
         if not (np.isfinite(points).all() and np.isfinite(joints).all()):
             raise ParameterError(f"targets {np.asarray(requested).tolist()} give a body with non-finite points")
         return Shape(points, joints, None)
