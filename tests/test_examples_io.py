@@ -147,3 +147,17 @@ def test_frozen_arrays_are_shared_only_when_nobody_can_write_them(sample_set):
     view = sample_set.points[:2]  # read-only, but a view: its base could be shared elsewhere
     assert BodySet(names=sample_set.names[:2], sexes=sample_set.sexes[:2], points=view,
                    provenance=sample_set.provenance[:2]).points is not view
+
+
+def test_an_unpickled_template_keeps_numpys_own_dtypes(template):
+    """Pickled arrays come back with equal but distinct dtype objects (as on a Dask worker); the
+    Template rebuilt from them must not keep those, or np.asarray(x, dtype) makes a new view each
+    time and the caches keyed on its frozen arrays (skinning, UV rows) never hit."""
+    import pickle
+
+    back = pickle.loads(pickle.dumps(template, protocol=5))
+    assert pickle.loads(pickle.dumps(np.zeros(2, np.float32))).dtype is not np.dtype(np.float32)  # the hazard
+    for name, dtype in (("uvs", np.float32), ("points", np.float64), ("face_vertex_counts", np.int32),
+                        ("joint_weights", np.float64)):
+        a = getattr(back, name)
+        assert a.dtype is np.dtype(dtype) and np.asarray(a, dtype=dtype) is a, name

@@ -31,10 +31,19 @@ def joint_identifier(name: str) -> str:
 def _frozen(a, dtype):
     """``a`` as a read-only array of ``dtype`` that nobody else can write: shared when it is one
     already (a read-only array owning its data), else a copy. Sharing keeps a 1,000-body set from
-    being copied again, and a Template.replace from copying every array it keeps."""
-    if isinstance(a, np.ndarray) and a.dtype == dtype and not a.flags.writeable and a.flags.owndata:
+    being copied again, and a Template.replace from copying every array it keeps.
+
+    The result's dtype is numpy's own instance. An unpickled array (a Dask worker's) carries an
+    equal but distinct dtype object, which np.array(..., copy=True) keeps; numpy then answers
+    np.asarray(x, dtype) with a new view every time, and every cache keyed on a frozen array
+    (skinning matrices, UV rows) misses.
+    """
+    want = np.dtype(dtype)
+    if isinstance(a, np.ndarray) and a.dtype is want and not a.flags.writeable and a.flags.owndata:
         return a
-    arr = np.array(a, dtype=dtype, copy=True)
+    arr = np.array(a, dtype=want, copy=True)
+    if arr.dtype is not want:
+        arr = arr.astype(want)
     arr.setflags(write=False)
     return arr
 
