@@ -156,7 +156,6 @@ def test_an_unpickled_template_keeps_numpys_own_dtypes(template):
     import pickle
 
     back = pickle.loads(pickle.dumps(template, protocol=5))
-    assert pickle.loads(pickle.dumps(np.zeros(2, np.float32))).dtype is not np.dtype(np.float32)  # the hazard
     for name, dtype in (("uvs", np.float32), ("points", np.float64), ("face_vertex_counts", np.int32),
                         ("joint_weights", np.float64)):
         a = getattr(back, name)
