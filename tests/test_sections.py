@@ -142,18 +142,23 @@ def test_some_fields_measure_as_all_do(women):
     assert set(MEASUREMENT_FIELDS) >= {"fat_percent"}
 
 
+def _girth_searches(template, pts):
+    """(girth name, its region's RegionMesh, its planes (normals, levels, seeds)) for every girth
+    search of the bodies pts (B, n, 3)."""
+    from usdbody.method.anthropometry import _girth_planes
+
+    lm = load_landmarks()
+    for name, g in lm.girths.items():
+        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
+        yield name, mesh, _girth_planes(pts, g)
+
+
 def test_numpy_hulls_are_qhulls_on_body_sections(women):
     """Every girth search of 8 sample women: the hull that measuring reports (numpy) is qhull's
     to 1e-12 relative, section by section (448 sections)."""
-    from usdbody.method.anthropometry import _girth_planes
-
-    template, bodies = women
-    lm = load_landmarks()
-    pts = bodies.points[:8]
+    pts = women[1].points[:8]
     checked = 0
-    for name, g in lm.girths.items():
-        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
-        normals, levels, seeds = _girth_planes(pts, g)
+    for name, mesh, (normals, levels, seeds) in _girth_searches(women[0], pts):
         sp = section_points(pts, mesh, normals, levels, seeds)
         per, area = polygon_hulls(sp)
         for k, (a, b) in enumerate(zip(sp.bounds[:-1], sp.bounds[1:])):
@@ -180,15 +185,9 @@ def test_one_body_cuts_are_the_batch_cuts(women):
     """Cutting bodies one at a time (its own code path: no body index) gives, section by section,
     the points of cutting them together, bit for bit, with and without a band; and their hulls are
     qhull's."""
-    from usdbody.method.anthropometry import _girth_planes
-
-    template, bodies = women
-    lm = load_landmarks()
-    pts = bodies.points[:6]
+    pts = women[1].points[:6]
     checked = 0
-    for name, g in lm.girths.items():
-        mesh = region_mesh(template.face_vertex_counts, template.face_vertex_indices, lm.regions[g.region])
-        normals, levels, seeds = _girth_planes(pts, g)
+    for name, mesh, (normals, levels, seeds) in _girth_searches(women[0], pts):
         h = heights(pts, normals)
         lo, hi = levels.min(axis=1, keepdims=True), levels.max(axis=1, keepdims=True)
         band = Band(mesh, h, lo, hi)
