@@ -102,6 +102,8 @@ def test_parameter_steps_equal_the_map_of_the_models_change_and_fall_back_when_n
     linear = ParameterSteps(maps, lambda dx: slopes @ dx, 3, tpl.points, joints0)
     bent = ParameterSteps(maps, lambda dx: slopes @ (dx + 0.3 * dx**2), 3, tpl.points, joints0)
     assert linear.steps is not None and bent.steps is None  # the check sees the curvature
+    one = ParameterSteps(maps, lambda dx: slopes[:, :1] @ (dx + 0.3 * dx**2), 1, tpl.points, joints0)
+    assert one.steps is None  # also with a single parameter
     for dx in (np.array([1.5, -2.0, 0.25]), np.array([0.0, 0.0, -4.0])):
         want = maps.moved(tpl.points, joints0, slopes @ dx)
         got = linear.at(dx)

@@ -119,7 +119,7 @@ class ParameterSteps:
     def __init__(self, maps: PointMaps, delta, n_params: int, points: np.ndarray, joints: np.ndarray):
         self.maps, self.delta, self.points, self.joints = maps, delta, points, joints
         slopes = np.array([delta(e) for e in np.eye(n_params)])  # (p, K): S^T
-        probe = np.linspace(1.0, -0.5, n_params)
+        probe = np.linspace(1.5, -0.75, n_params)  # never a unit vector, even for one parameter
         want = delta(probe)
         linear = np.allclose(probe @ slopes, want, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(want).max())))
         self.steps = None
