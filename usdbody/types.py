@@ -28,6 +28,12 @@ def joint_identifier(name: str) -> str:
     return ident if ident and not ident[0].isdigit() else "_" + ident
 
 
+def is_frozen(a) -> bool:
+    """True for a read-only array that owns its data: nobody can write it, so caches may key on it
+    (and Template fields may share it)."""
+    return isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
+
+
 def _frozen(a, dtype):
     """``a`` as a read-only array of ``dtype`` that nobody else can write: shared when it is one
     already (a read-only array owning its data), else a copy. Sharing keeps a 1,000-body set from
@@ -39,7 +45,7 @@ def _frozen(a, dtype):
     (skinning matrices, UV rows) misses.
     """
     want = np.dtype(dtype)
-    if isinstance(a, np.ndarray) and a.dtype is want and not a.flags.writeable and a.flags.owndata:
+    if is_frozen(a) and a.dtype is want:
         return a
     arr = np.array(a, dtype=want, copy=True)
     if arr.dtype is not want:

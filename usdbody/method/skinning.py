@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..types import is_frozen
+
 
 def forward_kinematics(local: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """Concatenate parent-local joint matrices into skeleton-space ones.
@@ -124,13 +126,9 @@ class _Skinner:
 _SKINNERS: dict = {}
 
 
-def _read_only(a) -> bool:
-    return isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
-
-
 def _skinner(points, joint_indices, joint_weights, geom_bind_transform) -> _Skinner:
     arrays = (points, joint_indices, joint_weights, geom_bind_transform)
-    frozen = all(a is None or _read_only(a) for a in arrays)
+    frozen = all(a is None or is_frozen(a) for a in arrays)
     if not frozen:
         return _Skinner(*arrays)
     key = tuple(id(a) for a in arrays)

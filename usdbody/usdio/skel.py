@@ -10,7 +10,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import TopologyError, UsdFormatError
 from ..rigcheck import check_bind_transforms, check_template
-from ..types import JointRegressor, Rig, Template
+from ..types import JointRegressor, Rig, Template, is_frozen
 from . import stage as stage_io
 
 SKELETON_NAME = "Skeleton"
@@ -130,7 +130,7 @@ _UV_ROWS: dict = {}
 def _unique_uvs(uvs: np.ndarray) -> tuple:
     """unique_rows(uvs), cached for a Template's read-only UVs: every variant asset of a batch
     writes the same ones."""
-    if uvs.flags.writeable or not uvs.flags.owndata:
+    if not is_frozen(uvs):
         return unique_rows(uvs)
     hit = _UV_ROWS.get(id(uvs))
     if hit is None or hit[0] is not uvs:
