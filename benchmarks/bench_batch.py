@@ -11,14 +11,21 @@ Run: python benchmarks/bench_batch.py [--jobs 40] [--workers 2] [--repeat 1]
 
 import argparse
 import multiprocessing
+import os
 import tempfile
 import time
 from pathlib import Path
 
-from _common import SAMPLE
-from usdbody.bulk.batch import load_shared, plan, run_batch, run_job
-from usdbody.bulk.runner import dask_client
-from usdbody.cli import main
+# The one-process side runs with the workers' USD setting too (usdbody.threads.worker_env: the pool
+# held to one thread, which also makes one process faster), so the speed-up is against the faster
+# sequential run. Set before usdbody loads pxr; checked against worker_env below.
+os.environ.update({"PXR_WORK_THREAD_LIMIT": "1", "TF_ENV_SETTING_ALERTS_ENABLED": "0"})
+
+from _common import SAMPLE  # noqa: E402
+from usdbody.threads import worker_env  # noqa: E402
+from usdbody.bulk.batch import load_shared, plan, run_batch, run_job  # noqa: E402
+from usdbody.bulk.runner import dask_client  # noqa: E402
+from usdbody.cli import main  # noqa: E402
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--jobs", type=int, default=40)
@@ -75,6 +82,7 @@ def batch(manifest, out, client):
 
 
 if __name__ == "__main__":
+    assert all(os.environ[k] == v for k, v in worker_env().items()), "the workers' settings changed"
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         model = d / "female.usdc"

@@ -80,6 +80,32 @@ def test_batch_outputs_failures_and_stamp(tmp_path, female_model_path, client, c
     assert sorted(os.listdir(out)) == ["average30.usda", "female_003.usda", "female_005.usda"]  # no temp files
 
 
+def test_a_pending_stamp_is_written_with_the_layer_it_names(tmp_path):
+    """stamping(path) puts the stamp into the layer save_layer writes to that path (one write, no
+    read back), and into no other; the file equals stamp() applied afterwards."""
+    from pxr import Sdf
+
+    from usdbody.usdio.provenance import read_stamp, stamp, stamping
+    from usdbody.usdio.stage import save_layer
+
+    def layer():
+        made = Sdf.Layer.CreateAnonymous(".usda")
+        Sdf.CreatePrimInLayer(made, "/Body").specifier = Sdf.SpecifierDef
+        return made
+
+    fields = {"hash": "abc", "row": 7}
+    with stamping(tmp_path / "a.usdc", fields) as state:
+        save_layer(layer(), tmp_path / "other.usdc")
+        assert not state["done"]
+        save_layer(layer(), tmp_path / "a.usdc")
+        assert state["done"]
+    save_layer(layer(), tmp_path / "b.usdc")  # after the block: unstamped
+    assert read_stamp(tmp_path / "other.usdc") is None and read_stamp(tmp_path / "b.usdc") is None
+    assert read_stamp(tmp_path / "a.usdc") == {"hash": "abc", "row": "7"}
+    stamp(tmp_path / "b.usdc", fields)
+    assert (tmp_path / "a.usdc").read_bytes() == (tmp_path / "b.usdc").read_bytes()
+
+
 def test_resume_after_interrupted_run(tmp_path, female_model_path, client, capsys):
     manifest = _manifest(tmp_path / "jobs.csv", _rows(str(female_model_path))[:2] + _rows(str(female_model_path))[3:4])
     out = tmp_path / "out"  # the default format, crate files
@@ -194,10 +220,16 @@ def test_bad_manifest_is_a_usage_error(tmp_path, capsys):
     assert_cli_fails(["batch", str(bad), "--out", str(tmp_path / "o")], tmp_path / "o", capsys, "list of objects")
 
 
+def _usd_thread_limit():
+    from pxr import Work
+
+    return Work.GetConcurrencyLimit()
+
+
 def test_local_workers_run_without_dasks_slow_defaults(monkeypatch):
     """The worker processes that dask_client starts have neither Dask's MALLOC_TRIM_THRESHOLD_ nor
-    its statistical profiler; a cluster whose workers have them (as a farm with Dask's defaults) is
-    told so on stderr when usdbody connects to it with --scheduler."""
+    its statistical profiler, and hold USD's pool to one thread; a cluster whose workers lack that
+    (as a farm with the defaults) is told so on stderr when usdbody connects to it with --scheduler."""
     import dask
     import distributed
 
@@ -207,6 +239,7 @@ def test_local_workers_run_without_dasks_slow_defaults(monkeypatch):
     said = []
     with dask_client(workers=1, dashboard=False, say=said.append) as c:
         assert list(c.run(slow_settings).values()) == [[]]
+        assert list(c.run(_usd_thread_limit).values()) == [1]
         assert list(c.run(os.getpid).values())[0] != os.getpid()  # a process of its own, spawned
     with dask.config.set({"distributed.worker.profile.enabled": True}):
         cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
@@ -218,4 +251,5 @@ def test_local_workers_run_without_dasks_slow_defaults(monkeypatch):
             cluster.close()
             os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)  # Dask's nanny sets it in this process too
     assert "MALLOC_TRIM_THRESHOLD_=65536" in found and "distributed.worker.profile.enabled" in found
+    assert ("PXR_WORK_THREAD_LIMIT unset" in found) == (os.environ.get("PXR_WORK_THREAD_LIMIT") is None), found
     assert "MALLOC_TRIM_THRESHOLD_=65536" in said[-1] and "slow each job" in said[-1], said

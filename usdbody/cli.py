@@ -11,8 +11,10 @@ import warnings
 
 # Byte-identical outputs need one BLAS thread: threaded OpenBLAS sums in an order that depends on
 # the thread count. Set before numpy or scipy load their BLAS; threadpoolctl covers loaded ones.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+from .threads import BLAS as _BLAS_THREADS
+
+for _name in _BLAS_THREADS:
+    os.environ.setdefault(_name, "1")
 
 from .errors import InputError, UsdBodyError
 
@@ -136,9 +138,6 @@ def _silence_stdout():
         os.dup2(devnull, sys.stdout.fileno())
     except (OSError, ValueError, AttributeError):  # stdout is not a real file (tests, the demo)
         pass
-
-
-_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def main(argv=None) -> int:

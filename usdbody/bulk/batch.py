@@ -85,7 +85,7 @@ def run_job(job: dict, loaded) -> dict:
         import importlib
 
         from ..atomic import atomic_path
-        from ..usdio.provenance import stamp
+        from ..usdio.provenance import stamp, stamping
         from .cache import preloaded
         from .capture import captured
         from .manifest import command_parser
@@ -100,13 +100,15 @@ def run_job(job: dict, loaded) -> dict:
             import contextlib
 
             slot = preloaded(job["model"], job["template"], loaded) if loaded is not None else contextlib.nullcontext()
-            with slot, captured() as (out, err):
+            fields = {"hash": job["digest"], "command": job["command"], "row": job["row"], "name": job["name"]}
+            with slot, captured() as (out, err), stamping(tmp, fields) as stamped:
                 rc = mod.run(args)
             if rc:
                 from ..errors import ComputationError
 
                 raise ComputationError(f"{job['command']} exited {rc}: {err.getvalue().strip()}")
-            stamp(tmp, {"hash": job["digest"], "command": job["command"], "row": job["row"], "name": job["name"]})
+            if not stamped["done"]:  # written without save_layer
+                stamp(tmp, fields)
         doc = json.loads(out.getvalue())
         warnings = [w for v in doc.get("variants", []) for w in v.get("warnings", [])] + list(doc.get("warnings", []))
         return {"warnings": warnings}

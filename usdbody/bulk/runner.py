@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
 import time
 
 from ..errors import InputError, UsdBodyError
@@ -22,6 +23,9 @@ def require_dask():
     except ImportError:
         raise InputError("this command needs Dask: pip install 'usdbody[dask]' (dask[distributed])") from None
     return dask.distributed
+
+
+_LOCK = threading.Lock()
 
 
 def _has(module: str) -> bool:
@@ -49,6 +53,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
             raise InputError(f"--workers {n}: must be at least 1")
         import dask
 
+        from ..threads import worker_env
+
         # Dask's nanny sets MALLOC_TRIM_THRESHOLD_ for the workers it spawns; any explicit malloc
         # tunable turns off glibc's adaptive mmap threshold, so every large numpy temporary becomes
         # an mmap and fresh page faults, and a modify job ran 1.2-1.4x slower on a worker than in
@@ -58,8 +64,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
                 n_workers=n, threads_per_worker=1, processes=processes,
                 **({"host": "127.0.0.1"} if processes else {}),  # threads talk inproc, no sockets
                 dashboard_address="127.0.0.1:0" if dashboard else None,
-                # the workers inherit the CLI's one-thread BLAS
-                env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"} if processes else None)
+                # one BLAS and one USD thread per worker (usdbody.threads)
+                env=worker_env() if processes else None)
         client = distributed.Client(cluster)
     try:
         link = None
@@ -84,11 +90,15 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
 
 
 def slow_settings() -> list:
-    """Worker side: which of Dask's defaults that slow a job this process has (dask_client's
-    LocalCluster turns them off; a farm's workers may not)."""
+    """Worker side: which of the defaults that slow a job this process has (Dask's, and USD's
+    thread pool; dask_client's LocalCluster turns them off, a farm's workers may not)."""
     import dask
 
+    from ..threads import USD
+
     found = []
+    if os.environ.get(USD) != "1":  # USD's pool would compete with the other workers' jobs
+        found.append(f"{USD}={os.environ[USD]}" if os.environ.get(USD) else f"{USD} unset")
     if os.environ.get("MALLOC_TRIM_THRESHOLD_"):
         found.append(f"MALLOC_TRIM_THRESHOLD_={os.environ['MALLOC_TRIM_THRESHOLD_']}")
     if dask.config.get("distributed.worker.profile.enabled", False):
@@ -139,19 +149,34 @@ def _call(fn, job, shared, content_id):
     return fn(job, shared if content_id is None else interned(content_id, shared))
 
 
+_CONTROLLER = []
+
+
+def _blas_controller():
+    """This process's threadpoolctl controller, made once: ``threadpool_limits`` re-reads
+    /proc/self/maps on every call (1-3 ms a job). A BLAS loaded after it reads the environment
+    variables that guarded sets first."""
+    from threadpoolctl import ThreadpoolController
+
+    with _LOCK:
+        if not _CONTROLLER:
+            _CONTROLLER.append(ThreadpoolController())
+        return _CONTROLLER[0]
+
+
 def guarded(fn):
     """Call ``fn()`` with one-thread BLAS; a dict of status/seconds/message (never raises)."""
     import warnings
 
-    from threadpoolctl import threadpool_limits
-
     # threadpoolctl limits the BLAS libraries loaded so far; a job that loads scipy's (register)
     # on a farm worker started without these variables would run it threaded, and threaded
     # OpenBLAS sums in an order that depends on the thread count (as usdbody.cli does).
-    os.environ.update({k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
+    from ..threads import blas_env
+
+    os.environ.update(blas_env())
     t0 = time.perf_counter()
     try:
-        with threadpool_limits(limits=1), warnings.catch_warnings():
+        with _blas_controller().limit(limits=1), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a job's warnings reach the summary through its own result
             extra = fn() or {}
         return {"status": "ok", "seconds": round(time.perf_counter() - t0, 3), "message": "", **extra}

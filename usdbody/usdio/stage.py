@@ -98,6 +98,9 @@ def save_layer(layer: Sdf.Layer, path) -> Path:
         at = "" if bad[1] is None else f" at time {bad[1]:g}"
         raise ParameterError(f"{path}: not written: {bad[0]}{at} would hold NaN or infinite values "
                              f"(a number beyond float32's range, about 3.4e38, or an impossible input value)")
+    from .provenance import stamp_if_pending
+
+    stamp_if_pending(layer, path)
     with atomic_path(path) as tmp:
         try:
             with quiet_usd() as said:
