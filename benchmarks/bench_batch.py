@@ -6,7 +6,7 @@ Target: at least 1.7x faster on a running cluster (workers up and warm, as a far
 is printed beside it, and so is the machine's own ceiling: the same jobs split between two plain
 worker processes (multiprocessing, no Dask), warm, so a shortfall can be told from the machine's.
 
-Run: python benchmarks/bench_batch.py [--jobs 40] [--workers 2] [--repeat 1]
+Run: python benchmarks/bench_batch.py [--jobs 40] [--workers 2] [--repeat 3]
 """
 
 import argparse
@@ -30,7 +30,7 @@ from usdbody.cli import main  # noqa: E402
 ap = argparse.ArgumentParser()
 ap.add_argument("--jobs", type=int, default=40)
 ap.add_argument("--workers", type=int, default=2)
-ap.add_argument("--repeat", type=int, default=1, help="time each side this many times, keep the best")
+ap.add_argument("--repeat", type=int, default=3, help="rounds of both sides; the best of each is kept")
 a = ap.parse_args()
 
 
@@ -95,24 +95,27 @@ if __name__ == "__main__":
         manifest = d / "jobs.csv"
         manifest.write_text("\n".join(lines) + "\n")
 
-        seq = []
-        for k in range(a.repeat):
-            s, jobs, shared = sequential(manifest, d / f"seq{k}")
-            seq.append(s)
-        ceiling = min(plain_processes(jobs, shared, d / f"plain{k}", a.workers) for k in range(a.repeat))
+        # The two sides alternate, round by round, so both sample the same spells of a shared
+        # host's noise; the cluster (and its cold first batch) comes first.
+        seq, warm = [], []
         t0 = time.perf_counter()
         with dask_client(workers=a.workers, dashboard=False) as c:
             started = time.perf_counter() - t0
             cold = started + batch(manifest, d / "cold", c)
-            warm = [batch(manifest, d / f"warm{k}", c) for k in range(a.repeat)]
+            for k in range(a.repeat):
+                s, jobs, shared = sequential(manifest, d / f"seq{k}")
+                seq.append(s)
+                warm.append(batch(manifest, d / f"warm{k}", c))
+        ceiling = min(plain_processes(jobs, shared, d / f"plain{k}", a.workers) for k in range(a.repeat))
         same = all((d / "seq0" / j.output).read_bytes() == (d / out / j.output).read_bytes()
                    for j in jobs for out in ("cold", "warm0"))
         s, w = min(seq), min(warm)
         print(f"{a.jobs} modify jobs x 3 variants: one process {s:.2f} s; on {a.workers} running workers "
               f"{w:.2f} s; cold {cold:.2f} s (the cluster's start-up {started:.2f} s, then the first batch)")
         speedup = s / w
-        print(f"speed-up on a running cluster {speedup:.2f}x (target >= 1.7x)"
-              f"{'  OK' if speedup >= 1.7 else '  BELOW target'}; cold {s / cold:.2f}x; "
+        print(f"speed-up on a running cluster {speedup:.2f}x, best against best (target >= 1.7x)"
+              f"{'  OK' if speedup >= 1.7 else '  BELOW target'}; round by round "
+              f"{', '.join(f'{x / y:.2f}x' for x, y in zip(seq, warm))}; cold {s / cold:.2f}x; "
               f"outputs byte-identical: {same}")
         print(f"the machine's ceiling, {a.workers} plain processes without Dask: {ceiling:.2f} s, "
               f"{s / ceiling:.2f}x")

@@ -177,6 +177,35 @@ def test_a_later_batch_reuses_the_workers_first_copy_of_the_model(tmp_path, fema
     assert outs[0] == outs[1]
 
 
+def _tagged(job, shared):
+    if job["i"] == 5:
+        raise RuntimeError("a fault outside guarded: the whole task is lost")
+    return {"status": "ok", "i": job["i"], "shared": shared}
+
+
+def test_jobs_go_in_chunks_that_keep_each_jobs_result_and_object(client):
+    """run_jobs groups consecutive jobs on one shared object into tasks of chunk_sizes jobs, which
+    shrink to single jobs at the end; every job gets its own result in order, with its own shared
+    object, and a task that dies fails only its own jobs."""
+    from usdbody.bulk.runner import chunk_sizes, run_jobs
+
+    assert chunk_sizes(40, 2) == [8, 8, 6, 5, 4, 3, 2, 1, 1, 1, 1]
+    for n, threads in [(1, 2), (12, 2), (1000, 50), (10_000, 2), (5, 0)]:
+        sizes = chunk_sizes(n, threads)
+        assert sum(sizes) == n and max(sizes) <= 8 and sizes[-1] == 1 and sizes == sorted(sizes, reverse=True)
+    keys = ["a"] * 7 + ["b"] * 3 + ["a"] * 2
+    jobs = [{"i": i, "shared": k} for i, k in enumerate(keys)]
+    results = run_jobs(client, _tagged, jobs, {"a": "object A", "b": "object B"}, progress=False)
+    lost = [i for i, r in enumerate(results) if r["status"] != "ok"]  # job 5 kills its task
+    assert 5 in lost and lost == list(range(lost[0], lost[-1] + 1)) and len(lost) <= chunk_sizes(12, 2)[0]
+    assert len(lost) > 1 and {keys[i] for i in lost} == {"a"}  # more than the job itself: a whole task
+    for i, (k, r) in enumerate(zip(keys, results)):
+        if i in lost:
+            assert r["status"] == "failed" and "worker error" in r["message"] and "whole task" in r["message"], r
+        else:
+            assert r == {"status": "ok", "i": i, "shared": f"object {k.upper()}"}, r
+
+
 def test_interned_keeps_the_first_object_of_a_few_ids():
     from usdbody.bulk.cache import _INTERNED, interned
 

@@ -106,6 +106,22 @@ def slow_settings() -> list:
     return found
 
 
+def chunk_sizes(n_jobs: int, n_threads: int) -> list:
+    """How many jobs go in each Dask task, in order: guided scheduling, each task half the
+    remaining jobs' share per worker thread (at most 8 jobs), so the tasks shrink to single jobs
+    at the end of a batch, where a long last task would keep one worker busy while the others idle.
+
+    Dask costs some milliseconds of scheduler and client CPU per task, which on a small machine
+    competes with the workers: 40 CPU-bound 70 ms jobs on 2 workers took 1.50 s one per task and
+    1.43 s five per task (1.40 s ideal).
+    """
+    sizes, left = [], n_jobs
+    while left > 0:
+        sizes.append(min(8, -(-left // (2 * max(1, n_threads)))))
+        left -= sizes[-1]
+    return sizes
+
+
 def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc: str = "jobs",
              content: dict | None = None) -> list:
     """Submit ``fn(job, shared_object)`` per job; returns results in job order.
@@ -114,39 +130,53 @@ def run_jobs(client, fn, jobs, shared: dict, progress: bool | None = None, desc:
     content : optional {key: content id} (a digest of the bytes the object was read from). A worker
         that received an object with the same id in an earlier batch keeps using that one, so the
         caches built on it (skinning model, measuring bands, decoder maps) survive from batch to batch.
+
+    Consecutive jobs on the same shared object go to Dask in tasks of :func:`chunk_sizes` jobs; each
+    job still has its own result, and a lost worker fails only the jobs of its task.
     """
     from tqdm import tqdm
 
     distributed = require_dask()
     futures_of = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
     content = content or {}
-    # One map, not a submit per job: the scheduler gets the whole graph in one message.
+    chunks = []  # (first job's index, jobs)
+    sizes = iter(chunk_sizes(len(jobs), sum(client.nthreads().values())))
+    for i, job in enumerate(jobs):
+        last = chunks[-1] if chunks else None
+        if last is None or len(last[1]) == size or last[1][0].get("shared") != job.get("shared"):
+            chunks.append((i, [job]))
+            size = next(sizes, 1)
+        else:
+            last[1].append(job)
+    # One map, not a submit per task: the scheduler gets the whole graph in one message.
     stamp = time.time_ns()
-    futures = client.map(_call, [fn] * len(jobs), jobs, [futures_of.get(j.get("shared")) for j in jobs],
-                         [content.get(j.get("shared")) for j in jobs],
-                         key=[f"usdbody-{desc}-{i}-{stamp}" for i in range(len(jobs))], pure=False, retries=0)
-    index = {f.key: i for i, f in enumerate(futures)}
+    futures = client.map(_call, [fn] * len(chunks), [c for _, c in chunks],
+                         [futures_of.get(c[0].get("shared")) for _, c in chunks],
+                         [content.get(c[0].get("shared")) for _, c in chunks],
+                         key=[f"usdbody-{desc}-{i}-{stamp}" for i, _ in chunks], pure=False, retries=0)
+    where = {f.key: chunk for f, chunk in zip(futures, chunks)}
     results = [None] * len(jobs)
     enabled = sys.stderr.isatty() if progress is None else progress
     with tqdm(total=len(jobs), desc=desc, file=sys.stderr, disable=not enabled, leave=False) as bar:
         # with_results: each result arrives with its completion, not through a round trip of its own
         done = distributed.as_completed(futures, with_results=True, raise_errors=False)
         for f, result in done:
-            i = index[f.key]
-            if f.status != "finished":  # a worker lost mid-job, or cancelled (jobs never raise)
+            first, group = where[f.key]
+            if f.status != "finished":  # a worker lost mid-task, or cancelled (jobs never raise)
                 why = f.exception() if f.status == "error" else f.status
-                result = {"status": "failed", "seconds": None, "message": f"worker error: {why}"}
-            results[i] = result
-            bar.update(1)
+                result = [{"status": "failed", "seconds": None, "message": f"worker error: {why}"} for _ in group]
+            results[first:first + len(group)] = result
+            bar.update(len(group))
     return results
 
 
-def _call(fn, job, shared, content_id):
-    """Worker side of :func:`run_jobs`: ``fn(job, shared)``, with the worker's first copy of
-    ``shared`` when it has seen the same content before."""
+def _call(fn, jobs, shared, content_id):
+    """Worker side of :func:`run_jobs`: ``[fn(job, shared) for job in jobs]``, with the worker's
+    first copy of ``shared`` when it has seen the same content before."""
     from .cache import interned
 
-    return fn(job, shared if content_id is None else interned(content_id, shared))
+    shared = shared if content_id is None else interned(content_id, shared)
+    return [fn(job, shared) for job in jobs]
 
 
 _CONTROLLER = []

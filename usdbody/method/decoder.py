@@ -17,7 +17,7 @@ component arrays, not copies.
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class PointMaps:
 
     blocks: tuple
     joints: np.ndarray
+    _per_unit: dict = field(default_factory=dict, repr=False)
 
     def moved(self, points: np.ndarray, joints: np.ndarray, dc: np.ndarray) -> tuple:
         """(points (n, 3), joints (m, 3)) moved by the coefficient change dc (K,)."""
@@ -43,6 +44,33 @@ class PointMaps:
         for c, rows, block in self.blocks:
             change[c] += dc[rows] @ block
         return points + change.T, joints + np.tensordot(dc, self.joints, axes=1)
+
+    def changes(self, dcs: np.ndarray) -> list:
+        """[(points (n, 3), joints (m, 3))] moved from zero by each row of dcs (q, K): as ``moved``
+        row by row, bit for bit, but each block is read once for all q rows while it is in cache
+        (the blocks are about 17 MB for a 13k-vertex template, more than a core's share of cache
+        when two workers run)."""
+        n = self.blocks[0][2].shape[1] if self.blocks else 0
+        change = np.zeros((len(dcs), 3, n))
+        for c, rows, block in self.blocks:
+            for q, dc in enumerate(dcs):
+                change[q, c] += dc[rows] @ block
+        return [(0.0 + change[q].T, np.zeros(self.joints.shape[1:]) + np.tensordot(dc, self.joints, axes=1))
+                for q, dc in enumerate(dcs)]
+
+    def per_unit(self, slopes: np.ndarray) -> np.ndarray:
+        """(p, n, 3) read-only point change per unit of each column of slopes (K, p), cached by
+        value (every modify of one model writes the same blend shapes)."""
+        slopes = np.ascontiguousarray(slopes, dtype=np.float64)
+        key = (slopes.shape, slopes.tobytes())
+        hit = self._per_unit.get(key)
+        if hit is None:
+            if len(self._per_unit) > 8:
+                self._per_unit.clear()
+            hit = np.stack([p for p, _ in self.changes(slopes.T)])
+            hit.flags.writeable = False
+            self._per_unit[key] = hit
+        return hit
 
 
 def _axis_parts(pca, group) -> dict:
@@ -124,8 +152,7 @@ class ParameterSteps:
         linear = np.allclose(probe @ slopes, want, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(want).max())))
         self.steps = None
         if linear:
-            still = np.zeros_like(points), np.zeros_like(joints)
-            self.steps = [maps.moved(*still, row) for row in slopes]  # per unit of each parameter
+            self.steps = maps.changes(slopes)  # per unit of each parameter
 
     def at(self, dx: np.ndarray) -> tuple:
         """(points (n, 3), joints (m, 3)) of the body moved by the parameter change dx (p,)."""

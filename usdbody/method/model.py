@@ -375,8 +375,6 @@ class BodyShapeModel:
         from .decoder import point_maps
 
         maps = point_maps(self.pca_, template)  # the change per unit coefficient, built once
-        still = np.zeros((template.n_vertices, 3)), np.zeros((template.n_joints, 3))
-        out = {}
         # The average person's slopes; the person-dependent part needs a person (see delta).
         if getattr(self, "change_", "cross-sectional") == "pairs":
             slopes = self.pairs_.slopes_for(np.zeros(self.pairs_.k))
@@ -384,9 +382,7 @@ class BodyShapeModel:
             slopes = self.person_.slopes_for(np.zeros(self.person_.k))
         else:
             slopes = self.regression_.slopes  # (K, p)
-        for i, p in enumerate(self.parameter_names):
-            out[p] = maps.moved(*still, slopes[:, i])[0]
-        return out
+        return dict(zip(self.parameter_names, maps.per_unit(slopes)))
 
     # --- serialisation ----------------------------------------------------------------------
 
