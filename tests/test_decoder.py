@@ -65,6 +65,28 @@ def test_maps_are_cached_per_pca_and_template():
     assert point_maps(other, tpl) is not point_maps(pca, tpl)
 
 
+def test_changes_of_many_rows_equal_moved_row_by_row_and_per_unit_is_cached_by_value():
+    """PointMaps.changes reads each block once for many coefficient rows, bit for bit what moved
+    gives row by row from zero; per_unit caches its read-only result by the slopes' values."""
+    tpl = synthetic_template(seed=6, n=700)
+    rng = np.random.default_rng(8)
+    bodies = tpl.points + rng.normal(scale=0.02, size=(20,) + tpl.points.shape)
+    pca = GroupedPCA(variance=0.95).fit(bvm.decompose(tpl, bodies))
+    maps = build_point_maps(pca, tpl)
+    k = sum(pca.n_components_.values())
+    rows = rng.normal(size=(4, k))
+    zero = np.zeros_like(tpl.points), np.zeros((tpl.n_joints, 3))
+    for (points, joints), row in zip(maps.changes(rows), rows):
+        want_points, want_joints = maps.moved(*zero, row)
+        assert np.array_equal(points, want_points) and np.array_equal(joints, want_joints)
+    slopes = rows[:3].T.copy()  # (K, p)
+    per = maps.per_unit(slopes)
+    assert per.shape == (3,) + tpl.points.shape and not per.flags.writeable
+    assert np.array_equal(per[1], maps.moved(*zero, slopes[:, 1])[0])
+    assert maps.per_unit(slopes.copy()) is per  # same values, another array: the cached result
+    assert maps.per_unit(slopes * 2) is not per
+
+
 @pytest.mark.parametrize("method", ["linear", "person"])
 def test_modifier_steps_equal_the_models_own_modify(sample_template, female_set, female_model, method):
     from usdbody.commands.rig import rig_loaded

@@ -47,9 +47,8 @@ class PointMaps:
 
     def changes(self, dcs: np.ndarray) -> list:
         """[(points (n, 3), joints (m, 3))] moved from zero by each row of dcs (q, K): as ``moved``
-        row by row, bit for bit, but each block is read once for all q rows while it is in cache
-        (the blocks are about 17 MB for a 13k-vertex template, more than a core's share of cache
-        when two workers run)."""
+        row by row, bit for bit, but each block is read from memory once for all q rows (the
+        blocks are about 17 MB for a 13k-vertex template)."""
         n = self.blocks[0][2].shape[1] if self.blocks else 0
         change = np.zeros((len(dcs), 3, n))
         for c, rows, block in self.blocks:
