@@ -293,7 +293,8 @@ def test_other_variant_set_needs_and_takes_variant_set(tiny_files, capsys):
 def test_reference_pose_option_maps_a_tpose_bvh(tmp_path, human_template):
     import json
 
-    from usdbody.motion import Rig, mpfb_pose
+    from usdbody.motion import mpfb_pose
+    from usdbody.types import Rig
 
     pose_file = SAMPLE / "makehuman" / "poses" / "game_engine_fk" / "t-pose.json"
     rig = human_template.rig

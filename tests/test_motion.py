@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from conftest import REPO, SAMPLE, random_pose, same_text_but_rounding
 from usdbody import motion as mo
+from usdbody.types import Rig
 from usdbody.errors import InputError, ParameterError
 from usdbody.method.skinning import forward_kinematics
 
@@ -149,7 +150,7 @@ def test_retarget_keeps_target_bone_lengths_and_scales_root_motion(tiny_template
     m = mo.parse_bvh(bvh_text(rig, local), "rt.bvh")
     rest = rig.rest_transforms.copy()
     rest[:, 3, :3] *= 1.5
-    big = mo.Rig(rig.joint_paths, rig.parents, forward_kinematics(rest, rig.parents), rest)
+    big = Rig(rig.joint_paths, rig.parents, forward_kinematics(rest, rig.parents), rest)
     r = mo.retarget(m, big)
     assert r.root_scale == pytest.approx(1.5, rel=1e-9)
     got = forward_kinematics(r.local, big.parents)
@@ -254,13 +255,13 @@ def test_walk_on_a_taller_body_scales_steps(human_rig):
     m = mo.walk(human_rig)
     rest = human_rig.rest_transforms.copy()
     rest[:, 3, :3] *= 1.1
-    tall = mo.Rig(human_rig.joint_paths, human_rig.parents, forward_kinematics(rest, human_rig.parents), rest)
+    tall = Rig(human_rig.joint_paths, human_rig.parents, forward_kinematics(rest, human_rig.parents), rest)
     r = mo.retarget(m, tall)
     assert r.root_scale == pytest.approx(1.1, rel=1e-9)
     np.testing.assert_allclose(forward_kinematics(r.local, tall.parents)[..., 3, :3],
                                1.1 * forward_kinematics(m.local, human_rig.parents)[..., 3, :3], atol=1e-9)
     with pytest.raises(ParameterError, match="game_engine joints"):
-        mo.walk(mo.Rig(("a",), [-1], np.eye(4)[None], np.eye(4)[None]))
+        mo.walk(Rig(("a",), [-1], np.eye(4)[None], np.eye(4)[None]))
 
 
 def test_shipped_motions_are_what_the_build_tool_writes(tmp_path):
@@ -280,7 +281,7 @@ def test_tpose_bvh_retargets_through_the_reference_pose(human_rig):
     pose = json.loads(TPOSE.read_text())
     tpose = mo.mpfb_pose(human_rig, pose)
     # A BVH whose zero pose is the T-pose: its first frame is that zero pose, its second bends the left elbow.
-    t_rig = mo.Rig(human_rig.joint_paths, human_rig.parents, forward_kinematics(tpose, human_rig.parents), tpose)
+    t_rig = Rig(human_rig.joint_paths, human_rig.parents, forward_kinematics(tpose, human_rig.parents), tpose)
     frames = np.stack([tpose, tpose])
     j = human_rig.joint_names.index("lowerarm_l")
     frames[1, j, :3, :3] = mo.axis_rotation("x", 0.7) @ frames[1, j, :3, :3]
