@@ -5,6 +5,8 @@ Target: at least 1.7x faster on a running cluster (workers up and warm, as a far
 --scheduler is). The cold figure, which adds the cluster's start-up and the workers' first imports,
 is printed beside it, and so is the machine's own ceiling: the same jobs split between two plain
 worker processes (multiprocessing, no Dask), warm, so a shortfall can be told from the machine's.
+The two sides alternate round by round (a shared host's speed drifts by some 10 % over minutes);
+the best of each side is compared, and every round's own ratio is printed too.
 
 Run: python benchmarks/bench_batch.py [--jobs 40] [--workers 2] [--repeat 3]
 """
