@@ -19,7 +19,7 @@ def stamping(path, fields: dict):
     stamp, so the file is written once instead of written, read back and written again. Yields a
     dict whose "done" is True once it has; when the block wrote ``path`` some other way, call
     :func:`stamp` after it."""
-    state = {"path": os.path.abspath(path), "fields": fields, "done": False}
+    state = {"path": os.path.realpath(path), "fields": fields, "done": False}
     old = getattr(_pending, "state", None)
     _pending.state = state
     try:
@@ -32,7 +32,7 @@ def stamp_if_pending(layer: Sdf.Layer, path) -> None:
     """``save_layer``'s side of :func:`stamping`: stamp ``layer`` when it is about to become the
     pending stamp's file."""
     state = getattr(_pending, "state", None)
-    if state is not None and state["path"] == os.path.abspath(path):
+    if state is not None and state["path"] == os.path.realpath(path):
         _stamp_layer(layer, state["fields"])
         state["done"] = True
 
