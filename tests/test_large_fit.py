@@ -38,3 +38,28 @@ def test_several_example_files_need_chunks(tmp_path, capsys):
                       SAMPLE / "examples_male.usdc", "--out", out], out, capsys, "need --chunk-size")
     assert_cli_fails(["fit", "--template", SAMPLE / "template.usda", "--examples", SAMPLE / "examples_female.usdc",
                       "--chunk-size", "1", "--out", out], out, capsys, "--chunk-size 1")
+
+
+def test_each_chunk_opens_and_closes_its_file_even_when_the_command_holds_its_inputs(tmp_path, sample_template):
+    """A crate file's pages stay resident while its layer is open, so the chunk reader must have the
+    file's layer closed between chunks; inside a command, input protection holds every input's
+    layer open (usdio.holding_layers), and the reader lets the examples file go."""
+    import shutil
+
+    from pxr import Sdf
+
+    from usdbody.usdio import holding_layers
+    from usdbody.usdio.example_chunks import iter_chunks
+    from usdbody.usdio.stage import protect_inputs
+
+    examples = tmp_path / "set.usdc"  # a path no other test has open
+    shutil.copy(SAMPLE / "examples_female.usdc", examples)
+    seen = []
+    with holding_layers():
+        protect_inputs(tmp_path / "model.usdc", examples)
+        assert Sdf.Layer.Find(str(examples)) is not None  # held by input protection
+        for bodies, where in iter_chunks([examples], sample_template, 25):
+            seen.append(len(bodies.names))
+            assert where == str(examples)
+            assert Sdf.Layer.Find(str(examples)) is None, "the file's layer stayed open across chunks"
+    assert seen == [25, 25, 10]

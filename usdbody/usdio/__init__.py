@@ -1,6 +1,7 @@
 """USD input and output: the only package in usdbody that imports pxr."""
 
 import contextlib
+import os
 
 # Layers input protection opened during the current command (None outside one); see holding_layers.
 _held = None
@@ -19,3 +20,13 @@ def holding_layers():
         yield
     finally:
         _held = outer
+
+
+def let_go(path) -> None:
+    """Stop holding the layer of the file ``path`` (see holding_layers), so it closes once its
+    reader drops it. For the chunked reader: a crate file is memory-mapped, and the pages read
+    from it stay resident while its layer is open, so a held examples file grows the process
+    by the whole file instead of one chunk."""
+    if _held:
+        real = os.path.realpath(path)
+        _held[:] = [lyr for lyr in _held if not lyr.realPath or os.path.realpath(lyr.realPath) != real]

@@ -23,7 +23,10 @@ def iter_chunks(paths, template, size: int):
     and the pages a chunk's points were read from stay resident while its layer is open, so a
     stage kept open for the whole file would grow with the file, not with the chunk.
     """
+    from . import let_go
+
     for path in paths:
+        let_go(path)  # input protection's copy would keep every chunk's pages
         names = example_names(stage_io.open_stage(path))
         for start in range(0, len(names), size):
             stage = stage_io.open_stage(path)
