@@ -2,9 +2,9 @@
 
 Byte-identical outputs need one BLAS thread (threaded OpenBLAS sums in an order that depends on the
 thread count). A Dask worker also holds USD's pool to one thread: it runs one job per core, so
-USD's threads only compete with the other workers (a modify job spent 94 ms of CPU for 85 ms of
-wall time with them, 81 ms for 82.5 ms without). Imports nothing, so the CLI can set these before
-numpy loads.
+USD's threads only compete with the other workers (in one process, a modify job spent 94 ms of
+CPU for 85 ms of wall time with them, 81 ms for 82.5 ms without). Imports nothing, so the CLI can
+set these before numpy loads.
 
 USD's limit is only ever set through the environment, before pxr loads: in usd-core 26.11,
 ``Work.SetConcurrencyLimit(1)`` called after the pool has run leaves one of its threads spinning
