@@ -158,7 +158,8 @@ def client():
     """A dask.distributed Client of an in-process LocalCluster, 2 single-threaded workers talking inproc
     (no sockets); the module is skipped without Dask."""
     distributed = pytest.importorskip("dask.distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                       dashboard_address="127.0.0.1:0")
     c = distributed.Client(cluster)
     yield c
     c.close()

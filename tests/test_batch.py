@@ -272,7 +272,7 @@ def test_local_workers_run_without_dasks_slow_defaults(monkeypatch):
         assert list(c.run(os.getpid).values())[0] != os.getpid()  # a process of its own, spawned
     with dask.config.set({"distributed.worker.profile.enabled": True}):
         cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
-                                           dashboard_address=None)
+                                           dashboard_address="127.0.0.1:0")
         try:
             with dask_client(scheduler=cluster.scheduler_address, say=said.append) as c:
                 found = list(c.run(slow_settings).values())[0]

@@ -38,7 +38,8 @@ def _has(module: str) -> bool:
 def dask_client(scheduler: str | None = None, workers: int | None = None, processes: bool = True,
                 dashboard: bool = True, say=None):
     """A dask.distributed Client: to ``scheduler`` (an address such as tcp://farm:8786) when given,
-    else to a LocalCluster of ``workers`` single-threaded processes listening on 127.0.0.1 only."""
+    else to a LocalCluster of ``workers`` single-threaded processes listening on 127.0.0.1 only.
+    ``dashboard``: print the LocalCluster's dashboard link (a farm's is always printed)."""
     distributed = require_dask()
     say = say or (lambda line: print(line, file=sys.stderr))
     if scheduler:
@@ -63,7 +64,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
             cluster = distributed.LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=processes,
                 **({"host": "127.0.0.1"} if processes else {}),  # threads talk inproc, no sockets
-                dashboard_address="127.0.0.1:0" if dashboard else None,
+                # a free loopback port either way: Dask serves HTTP even without a dashboard, and a
+                # fixed 8787 clashes with a second batch on the same node
+                dashboard_address="127.0.0.1:0",
                 # one BLAS and one USD thread per worker (usdbody.threads)
                 env=worker_env() if processes else None)
         client = distributed.Client(cluster)
