@@ -46,7 +46,11 @@ def models(tmp_path_factory):
     if tpl_path is None:
         tpl_path = skel_io.write_template(template, folder / "template.usda")
     out = {}
-    cal = BodyShapeModel(calibration=("stature_cm~fat_percent=0",)).fit(template, bodies)
+    from usdbody.method.calibration import CalibrationWarning
+
+    # The paper's unbounded calibration gives a few negative weights on this sample, and says so.
+    with pytest.warns(CalibrationWarning, match="weights below 0"):
+        cal = BodyShapeModel(calibration=("stature_cm~fat_percent=0",)).fit(template, bodies)
     out["cal"] = write_model(cal, template, tpl_path, folder / "model.usdc")
     plain = BodyShapeModel(calibration=None, max_components=5).fit(template, bodies)
     out["plain"] = write_model(plain, template, tpl_path, folder / "plain.usdc", preview_shapes=False)
