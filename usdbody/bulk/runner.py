@@ -83,7 +83,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, proces
                 for found in client.run(slow_settings).values():
                     slow.update(found)
             if slow:
-                say(f"dask: the workers have {' and '.join(sorted(slow))}, which slow each job "
+                found = sorted(slow)
+                listed = found[0] if len(found) == 1 else f"{', '.join(found[:-1])} and {found[-1]}"
+                say(f"dask: the workers have {listed}, which slow each job "
                     f"(README, \"Many jobs, crowds and large samples\")")
         yield client
     finally:
