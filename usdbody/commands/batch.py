@@ -19,8 +19,8 @@ MANIFEST is a CSV file with a header row (or a JSON list of objects with the sam
 Relative paths are taken from the manifest's folder when the file is there.
 
 With no --scheduler a LocalCluster of --workers single-threaded processes runs on this machine,
-listening on 127.0.0.1 only. --scheduler ADDRESS uses an existing cluster (dask-scheduler and
-dask-worker, dask-jobqueue, ...); its workers must see the same files at the same paths. Each
+listening on 127.0.0.1 only. --scheduler ADDRESS uses an existing cluster (dask scheduler and
+dask worker, dask-jobqueue, ...); its workers must see the same files at the same paths. Each
 model is read once and sent to every worker once. Every output is written atomically and stamped
 with a provenance hash (usdbody version, command line, every input's bytes) in its layer's
 customLayerData; --resume skips rows whose output exists with the same hash. A failing row is
