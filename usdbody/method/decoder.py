@@ -38,22 +38,26 @@ class PointMaps:
     joints: np.ndarray
     _per_unit: dict = field(default_factory=dict, repr=False)
 
-    def moved(self, points: np.ndarray, joints: np.ndarray, dc: np.ndarray) -> tuple:
-        """(points (n, 3), joints (m, 3)) moved by the coefficient change dc (K,)."""
-        change = np.zeros((3, points.shape[0]))  # coordinate-major: each block adds a contiguous row
-        for c, rows, block in self.blocks:
-            change[c] += dc[rows] @ block
-        return points + change.T, joints + np.tensordot(dc, self.joints, axes=1)
-
-    def changes(self, dcs: np.ndarray) -> list:
-        """[(points (n, 3), joints (m, 3))] moved from zero by each row of dcs (q, K): as ``moved``
-        row by row, bit for bit, but each block is read from memory once for all q rows (the
-        blocks are about 17 MB for a 13k-vertex template)."""
-        n = self.blocks[0][2].shape[1] if self.blocks else 0
+    def _point_changes(self, dcs, n: int) -> np.ndarray:
+        """(q, 3, n) point change of each row of dcs (q, K), coordinate-major (each block adds a
+        contiguous row). Each block is read from memory once for all q rows: the blocks are about
+        17 MB for a 13k-vertex template."""
         change = np.zeros((len(dcs), 3, n))
         for c, rows, block in self.blocks:
             for q, dc in enumerate(dcs):
                 change[q, c] += dc[rows] @ block
+        return change
+
+    def moved(self, points: np.ndarray, joints: np.ndarray, dc: np.ndarray) -> tuple:
+        """(points (n, 3), joints (m, 3)) moved by the coefficient change dc (K,)."""
+        change = self._point_changes([dc], points.shape[0])[0]
+        return points + change.T, joints + np.tensordot(dc, self.joints, axes=1)
+
+    def changes(self, dcs: np.ndarray) -> list:
+        """[(points (n, 3), joints (m, 3))] moved from zero by each row of dcs (q, K): as ``moved``
+        row by row, bit for bit, with each block read once for all rows."""
+        n = self.blocks[0][2].shape[1] if self.blocks else 0
+        change = self._point_changes(dcs, n)
         return [(0.0 + change[q].T, np.zeros(self.joints.shape[1:]) + np.tensordot(dc, self.joints, axes=1))
                 for q, dc in enumerate(dcs)]
 
