@@ -160,3 +160,30 @@ def test_an_unpickled_template_keeps_numpys_own_dtypes(template):
                         ("joint_weights", np.float64)):
         a = getattr(back, name)
         assert a.dtype is np.dtype(dtype) and np.asarray(a, dtype=dtype) is a, name
+
+
+def test_frozen_cache_builds_once_per_frozen_arrays_and_never_for_writable_ones():
+    """FrozenCache: one build for the same read-only arrays, a fresh build for other arrays (even
+    equal ones), for writable ones and borrowed views every time, and anew once the store fills."""
+    from usdbody.types import FrozenCache
+
+    built = []
+    cache = FrozenCache(limit=2)
+
+    def frozen(values):
+        a = np.array(values, dtype=np.float64)
+        a.setflags(write=False)
+        return a
+
+    a, b = frozen([1.0, 2.0]), frozen([1.0, 2.0])
+    get = lambda arrays, extra=(): cache.get(arrays, lambda: built.append(arrays) or len(built), extra)  # noqa: E731
+    assert get((a, None)) == get((a, None)) == 1
+    assert get((b, None)) == 2  # equal values, another array
+    assert get((a, None), extra=(5,)) == 3
+    writable = np.array([1.0, 2.0])
+    assert get((writable,)) == 4 and get((writable,)) == 5
+    view = a[:]  # read-only but not owning its data: someone else's buffer
+    assert get((view,)) == 6 and get((view,)) == 7
+    for i in range(5):  # past the limit: the store is cleared, and rebuilt values are still right
+        get((frozen([float(i)]),))
+    assert get((a, None)) == len(built)

@@ -34,6 +34,32 @@ def is_frozen(a) -> bool:
     return isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.owndata
 
 
+class FrozenCache:
+    """Values built from read-only arrays (see :func:`is_frozen`), kept per identity of those arrays.
+
+    Nobody can write a frozen array, so what was built from it stays right while the array lives;
+    each entry keeps its arrays alive, so their ids stay theirs. Arrays that are not frozen (or
+    None among them is fine) are built from afresh every time. At most ``limit`` entries.
+    """
+
+    def __init__(self, limit: int):
+        self.limit, self._store = limit, {}
+
+    def get(self, arrays: tuple, build, extra: tuple = ()):
+        """``build()``'s value for ``arrays`` (and the hashable ``extra``), cached when all are frozen."""
+        if not all(a is None or is_frozen(a) for a in arrays):
+            return build()
+        key = tuple(id(a) for a in arrays) + tuple(extra)
+        hit = self._store.get(key)
+        if hit is not None and all(x is y for x, y in zip(hit[0], arrays)):
+            return hit[1]
+        if len(self._store) > self.limit:
+            self._store.clear()
+        value = build()
+        self._store[key] = (arrays, value)
+        return value
+
+
 def _frozen(a, dtype):
     """``a`` as a read-only array of ``dtype`` that nobody else can write: shared when it is one
     already (a read-only array owning its data), else a copy. Sharing keeps a 1,000-body set from

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, ParameterError, TopologyError
-from ..types import SEXES, is_frozen
+from ..types import SEXES, FrozenCache
 from .landmarks import GIRTH_NAMES, GirthLandmark, load_landmarks
 from .sections import UP, plane_basis as _plane_basis, region_mesh as _region_mesh  # noqa: F401  (tools use them)
 from .sections import band_for, crossings, heights, hulls_of, polygon_hulls, section_points, sections_of
@@ -403,23 +403,15 @@ class _Topology:
         return mesh
 
 
-_TOPOLOGIES: dict = {}
+_TOPOLOGIES = FrozenCache(16)
 
 
 def _topology(faces_counts, faces_indices, n_vertices) -> _Topology:
     """The checked topology, cached per pair of arrays when both are read-only and own their data
     (a Template's are), so measuring one body at a time does not re-hash the faces each time."""
-    key = (id(faces_counts), id(faces_indices), int(n_vertices))
-    hit = _TOPOLOGIES.get(key)
-    if hit is not None and hit[0] is faces_counts and hit[1] is faces_indices and \
-            is_frozen(faces_counts) and is_frozen(faces_indices):
-        return hit[2]
-    topo = _Topology(*_check_faces(faces_counts, faces_indices, n_vertices))
-    if is_frozen(faces_counts) and is_frozen(faces_indices):
-        if len(_TOPOLOGIES) > 16:
-            _TOPOLOGIES.clear()
-        _TOPOLOGIES[key] = (faces_counts, faces_indices, topo)
-    return topo
+    return _TOPOLOGIES.get((faces_counts, faces_indices),
+                           lambda: _Topology(*_check_faces(faces_counts, faces_indices, n_vertices)),
+                           extra=(int(n_vertices),))
 
 
 CHUNK = 64  # bodies measured together: enough to vectorise, small enough to stay in cache

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import is_frozen
+from ..types import FrozenCache
 
 
 def forward_kinematics(local: np.ndarray, parents: np.ndarray) -> np.ndarray:
@@ -123,23 +123,12 @@ class _Skinner:
         return self.points @ blended.reshape(4 * self.n, 3)
 
 
-_SKINNERS: dict = {}
+_SKINNERS = FrozenCache(16)
 
 
 def _skinner(points, joint_indices, joint_weights, geom_bind_transform) -> _Skinner:
     arrays = (points, joint_indices, joint_weights, geom_bind_transform)
-    frozen = all(a is None or is_frozen(a) for a in arrays)
-    if not frozen:
-        return _Skinner(*arrays)
-    key = tuple(id(a) for a in arrays)
-    hit = _SKINNERS.get(key)
-    if hit is not None and all(x is y for x, y in zip(hit[0], arrays)):
-        return hit[1]
-    if len(_SKINNERS) > 16:
-        _SKINNERS.clear()
-    skinner = _Skinner(*arrays)
-    _SKINNERS[key] = (arrays, skinner)  # the arrays are kept alive, so their ids stay theirs
-    return skinner
+    return _SKINNERS.get(arrays, lambda: _Skinner(*arrays))
 
 
 def skin_pose(template, local_pose: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:

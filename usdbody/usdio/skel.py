@@ -10,7 +10,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import TopologyError, UsdFormatError
 from ..rigcheck import check_bind_transforms, check_template
-from ..types import JointRegressor, Rig, Template, is_frozen
+from ..types import FrozenCache, JointRegressor, Rig, Template
 from . import stage as stage_io
 
 SKELETON_NAME = "Skeleton"
@@ -124,20 +124,13 @@ def author_st(mesh: UsdGeom.Mesh, uvs: np.ndarray) -> None:
         st.Set(Vt.Vec2fArray.FromNumpy(uvs))
 
 
-_UV_ROWS: dict = {}
+_UV_ROWS = FrozenCache(8)
 
 
 def _unique_uvs(uvs: np.ndarray) -> tuple:
     """unique_rows(uvs), cached for a Template's read-only UVs: every variant asset of a batch
     writes the same ones."""
-    if not is_frozen(uvs):
-        return unique_rows(uvs)
-    hit = _UV_ROWS.get(id(uvs))
-    if hit is None or hit[0] is not uvs:
-        if len(_UV_ROWS) > 8:
-            _UV_ROWS.clear()
-        hit = _UV_ROWS[id(uvs)] = (uvs, unique_rows(uvs))  # the array kept alive, so its id stays its
-    return hit[1]
+    return _UV_ROWS.get((uvs,), lambda: unique_rows(uvs))
 
 
 def author_skel_root_extent(root: Usd.Prim, times=None) -> Vt.Vec3fArray | None:
